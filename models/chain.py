@@ -1,0 +1,228 @@
+"""A robot as a tree of frames linked by the seeds' transition matrices.
+
+Each frame ``O_i`` is reached from its parent by a product of elementary moves
+(``rz(q1) tz(a1) rx(-pi/2)`` is seed 001's ``A01``). A move's value is either a number
+(a fixed shift or turn) or the name of a joint coordinate. This one description is the
+single source of truth from which both the MuJoCo model (:mod:`simgap.models.mjcf`) and
+the CasADi analytic model (:mod:`simgap.models.lagrange`) are generated.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+MoveKind = Literal["rx", "ry", "rz", "tx", "ty", "tz"]
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+@dataclass(frozen=True)
+class Move:
+    """One elementary move of a transition matrix: a turn ``r*`` or a shift ``t*``.
+
+    Args:
+        kind: ``"rx" | "ry" | "rz"`` (turn, rad) or ``"tx" | "ty" | "tz"`` (shift, m).
+        value: a number, or the name of the joint coordinate that drives the move.
+    """
+
+    kind: MoveKind
+    value: float | str
+
+    @property
+    def axis(self) -> np.ndarray:
+        """Unit vector of the move's axis in the frame it acts in."""
+        a = np.zeros(3)
+        a[_AXES[self.kind[1]]] = 1.0
+        return a
+
+    @property
+    def is_joint(self) -> bool:
+        """True when a joint coordinate drives the move."""
+        return isinstance(self.value, str)
+
+
+@dataclass(frozen=True)
+class Joint:
+    """A generalised coordinate with its limits and passive properties (SI units).
+
+    Args:
+        name: coordinate name (``q1`` ...), also the MuJoCo joint and actuator name.
+        range: position limits (rad or m).
+        effort: actuator limit, N m (hinge) or N (slide).
+        stiffness: spring stiffness towards ``springref`` (N m/rad or N/m).
+        damping: viscous damping (N m s/rad or N s/m).
+        springref: spring rest position.
+        armature: rotor inertia added to the joint's diagonal (kg m^2 or kg).
+        actuated: False for fictitious (elastic) joints that have no motor.
+    """
+
+    name: str
+    range: tuple[float, float]
+    effort: float
+    stiffness: float = 0.0
+    damping: float = 0.0
+    springref: float = 0.0
+    armature: float = 0.0
+    actuated: bool = True
+
+    def __post_init__(self) -> None:
+        lo, hi = self.range
+        if not lo < hi:
+            raise ValueError(f"joint {self.name}: empty range {self.range}")
+        if self.effort <= 0:
+            raise ValueError(f"joint {self.name}: effort must be > 0, got {self.effort}")
+        for attr in ("stiffness", "damping", "armature"):
+            if getattr(self, attr) < 0:
+                raise ValueError(f"joint {self.name}: {attr} must be >= 0")
+
+
+@dataclass(frozen=True)
+class Frame:
+    """A link frame ``O_i`` and the mass it carries.
+
+    Args:
+        name: frame (and MuJoCo body) name.
+        parent: parent frame name, ``"world"`` for the base.
+        moves: the transition ``A_{parent,i}`` as a product of moves, left to right.
+        mass: link mass, kg (0 for a massless marker frame such as ``ee``).
+        com: centre of mass in this frame, m.
+        inertia: principal moments about the centre of mass along this frame's
+            axes, kg m^2.
+        radius: radius of the drawn link, m (visual and contact geometry only).
+    """
+
+    name: str
+    parent: str
+    moves: tuple[Move, ...]
+    mass: float = 0.0
+    com: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    inertia: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    radius: float = 0.04
+
+    def __post_init__(self) -> None:
+        if self.mass < 0:
+            raise ValueError(f"frame {self.name}: negative mass {self.mass}")
+        if any(i < 0 for i in self.inertia):
+            raise ValueError(f"frame {self.name}: negative inertia {self.inertia}")
+        i1, i2, i3 = self.inertia
+        if i1 + i2 < i3 - 1e-12 or i1 + i3 < i2 - 1e-12 or i2 + i3 < i1 - 1e-12:
+            raise ValueError(f"frame {self.name}: inertia {self.inertia} violates the triangle rule")
+
+    @property
+    def pseudo_inertia(self) -> np.ndarray:
+        """The 4x4 matrix ``H_i = integral of R R^T dm`` of seed 001's ``T_i = tr(dA H dA^T)/2``."""
+        c = np.asarray(self.com)
+        inertia = np.diag(self.inertia)
+        second = 0.5 * np.trace(inertia) * np.eye(3) - inertia + self.mass * np.outer(c, c)
+        h = np.zeros((4, 4))
+        h[:3, :3] = second
+        h[:3, 3] = h[3, :3] = self.mass * c
+        h[3, 3] = self.mass
+        return h
+
+
+@dataclass(frozen=True)
+class Chain:
+    """A tree of frames plus its joints: everything both models are built from.
+
+    Args:
+        frames: frames in an order where each parent precedes its children.
+        joints: the generalised coordinates, actuated ones first in actuator order.
+        gravity: gravity vector in the world frame, m/s^2.
+        timestep: the MuJoCo integration step, s.
+    """
+
+    frames: tuple[Frame, ...]
+    joints: tuple[Joint, ...]
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    timestep: float = 0.002
+
+    def __post_init__(self) -> None:
+        names = {"world"}
+        joint_names = {j.name for j in self.joints}
+        used: list[str] = []
+        for f in self.frames:
+            if f.parent not in names:
+                raise ValueError(f"frame {f.name}: parent {f.parent!r} is not defined before it")
+            if f.name in names:
+                raise ValueError(f"frame {f.name} defined twice")
+            names.add(f.name)
+            for mv in f.moves:
+                if mv.is_joint:
+                    if mv.value not in joint_names:
+                        raise ValueError(f"frame {f.name}: unknown joint {mv.value!r}")
+                    used.append(str(mv.value))
+        missing = joint_names - set(used)
+        if missing or len(used) != len(set(used)):
+            raise ValueError(f"every joint must drive exactly one move (check {sorted(missing)})")
+
+    def joint_kind(self, name: str) -> str:
+        """``"hinge"`` or ``"slide"``."""
+        for f in self.frames:
+            for mv in f.moves:
+                if mv.value == name:
+                    return "hinge" if mv.kind[0] == "r" else "slide"
+        raise ValueError(f"no joint named {name!r}")
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """All generalised coordinates, in the analytic model's order."""
+        return tuple(j.name for j in self.joints)
+
+    @property
+    def actuated(self) -> tuple[Joint, ...]:
+        """The actuated joints, in actuator order."""
+        return tuple(j for j in self.joints if j.actuated)
+
+    def frame(self, name: str) -> Frame:
+        """The frame called ``name``."""
+        for f in self.frames:
+            if f.name == name:
+                return f
+        raise ValueError(f"no frame named {name!r}")
+
+
+def move_matrix(move: Move, value: Any, lib: Any = np) -> Any:
+    """The 4x4 homogeneous matrix of one move, in numpy or CasADi (``lib=casadi``)."""
+    if lib is np:
+        c, s = np.cos(value), np.sin(value)
+        m = np.eye(4)
+    else:
+        c, s = lib.cos(value), lib.sin(value)
+        m = lib.SX.eye(4)
+    k, ax = move.kind[0], _AXES[move.kind[1]]
+    if k == "t":
+        m[ax, 3] = value
+        return m
+    i, j = [(1, 2), (2, 0), (0, 1)][ax]
+    m[i, i] = c
+    m[j, j] = c
+    m[i, j] = -s
+    m[j, i] = s
+    return m
+
+
+def frame_transforms(chain: Chain, q: Any, lib: Any = np) -> dict[str, Any]:
+    """Absolute transforms ``A_0i`` of every frame for coordinates ``q`` (in ``joint_names`` order)."""
+    index = {n: k for k, n in enumerate(chain.joint_names)}
+    out: dict[str, Any] = {"world": np.eye(4) if lib is np else lib.SX.eye(4)}
+    for f in chain.frames:
+        a = out[f.parent]
+        for mv in f.moves:
+            v = q[index[mv.value]] if mv.is_joint else float(mv.value)
+            a = a @ move_matrix(mv, v, lib) if lib is np else lib.mtimes(a, move_matrix(mv, v, lib))
+        out[f.name] = a
+    return out
+
+
+def fixed_transform(moves: Sequence[Move]) -> np.ndarray:
+    """Product of moves that are all fixed (no joint)."""
+    a = np.eye(4)
+    for mv in moves:
+        if mv.is_joint:
+            raise ValueError("fixed_transform got a joint move")
+        a = a @ move_matrix(mv, float(mv.value))
+    return a

@@ -1,0 +1,115 @@
+"""Build the MuJoCo model of a :class:`~simgap.models.chain.Chain` through ``MjSpec``.
+
+A frame's transition ``F0 J1 F1 J2 F2`` (fixed moves ``F``, joint moves ``J``) becomes one
+MuJoCo body placed at ``F0 F1 F2`` whose joints are ``J1`` and ``J2`` conjugated by the
+fixed moves that follow them: ``F0 J1 F1 J2 F2 = (F0 F1 F2) (G1^-1 J1 G1) (G2^-1 J2 G2)``
+with ``G1 = F1 F2`` and ``G2 = F2``. The body frame is then exactly the seed's ``O_i``,
+so ``xpos`` of a body is the origin of the seed's frame and no massless bodies are needed.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from simgap.models.chain import Chain, Frame, Move, fixed_transform
+
+#: Contact bits: robot geoms collide with the world's surfaces, never with each other.
+ROBOT_CONTYPE, ROBOT_CONAFFINITY = 1, 0
+SURFACE_CONTYPE, SURFACE_CONAFFINITY = 0, 1
+
+
+def _quat(rot: np.ndarray) -> np.ndarray:
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rot).ravel())
+    return quat
+
+
+def _fixed_parts(moves: tuple[Move, ...]) -> tuple[np.ndarray, list[tuple[Move, np.ndarray]]]:
+    """Body transform and, per joint move, the fixed transform that follows it."""
+    fixed = [mv for mv in moves if not mv.is_joint]
+    joints = []
+    for k, mv in enumerate(moves):
+        if mv.is_joint:
+            after = [m for m in moves[k + 1 :] if not m.is_joint]
+            joints.append((mv, fixed_transform(after)))
+    return fixed_transform(fixed), joints
+
+
+def _add_frame(spec_parent: mujoco.MjsBody, frame: Frame, chain: Chain) -> mujoco.MjsBody:
+    body_tf, joints = _fixed_parts(frame.moves)
+    body = spec_parent.add_body(name=frame.name, pos=body_tf[:3, 3], quat=_quat(body_tf[:3, :3]))
+    if frame.mass > 0:
+        body.explicitinertial = True
+        body.mass = frame.mass
+        body.ipos = np.asarray(frame.com, float)
+        body.inertia = np.asarray(frame.inertia, float)
+    by_name = {j.name: j for j in chain.joints}
+    for mv, after in joints:
+        spec_j = by_name[str(mv.value)]
+        rot, trans = after[:3, :3], after[:3, 3]
+        jtype = mujoco.mjtJoint.mjJNT_HINGE if mv.kind[0] == "r" else mujoco.mjtJoint.mjJNT_SLIDE
+        body.add_joint(
+            name=spec_j.name,
+            type=jtype,
+            axis=rot.T @ mv.axis,
+            pos=-rot.T @ trans,
+            range=list(spec_j.range),
+            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            stiffness=spec_j.stiffness,
+            damping=spec_j.damping,
+            springref=spec_j.springref,
+            armature=spec_j.armature,
+        )
+    return body
+
+
+def build_spec(chain: Chain, model_name: str) -> mujoco.MjSpec:
+    """The nominal ``MjSpec``: bodies named after frames, one motor (gear 1) per actuated joint."""
+    spec = mujoco.MjSpec()
+    spec.modelname = model_name
+    spec.option.timestep = chain.timestep
+    spec.option.gravity = np.asarray(chain.gravity, float)
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
+    spec.compiler.degree = False
+    spec.visual.global_.offwidth = 640
+    spec.visual.global_.offheight = 480
+
+    world = spec.worldbody
+    world.add_light(name="sun", pos=[0, 0, 4], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    world.add_geom(
+        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.05],
+        rgba=[0.85, 0.85, 0.85, 1], contype=0, conaffinity=0,
+    )
+    bodies: dict[str, mujoco.MjsBody] = {"world": world}
+    for frame in chain.frames:
+        bodies[frame.name] = _add_frame(bodies[frame.parent], frame, chain)
+    _add_geometry(chain, bodies)
+    for j in chain.actuated:
+        spec.add_actuator(
+            name=j.name, target=j.name, trntype=mujoco.mjtTrn.mjTRN_JOINT,
+            gear=[1, 0, 0, 0, 0, 0], ctrlrange=[-j.effort, j.effort],
+            ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        )
+    return spec
+
+
+def _add_geometry(chain: Chain, bodies: dict[str, mujoco.MjsBody]) -> None:
+    """Massless capsules from each frame to its children, and a sphere at each mass point."""
+    for frame in chain.frames:
+        parent = bodies[frame.parent]
+        child_pos = np.asarray(bodies[frame.name].pos, float)
+        if np.linalg.norm(child_pos) > 1e-9:
+            parent.add_geom(
+                name=f"{frame.parent}_to_{frame.name}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                fromto=np.r_[np.zeros(3), child_pos], size=[frame.radius, 0, 0],
+                rgba=[0.3, 0.45, 0.7, 1], contype=ROBOT_CONTYPE, conaffinity=ROBOT_CONAFFINITY,
+                mass=0, density=0, group=1,
+            )
+        if frame.mass > 0:
+            bodies[frame.name].add_geom(
+                name=f"{frame.name}_mass", type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                pos=np.asarray(frame.com, float), size=[1.3 * frame.radius, 0, 0],
+                rgba=[0.9, 0.5, 0.2, 1], contype=ROBOT_CONTYPE, conaffinity=ROBOT_CONAFFINITY,
+                mass=0, density=0, group=1,
+            )

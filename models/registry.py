@@ -1,0 +1,34 @@
+"""``load_robot``: the one place that maps robot names to their builders."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+from simgap.models.arm6 import Arm6Params, make_arm6
+from simgap.models.robot import Robot
+
+_ROBOTS: dict[str, tuple[Callable[..., Robot], type]] = {
+    "arm6": (make_arm6, Arm6Params),
+}
+
+
+def robot_names() -> tuple[str, ...]:
+    """Names ``load_robot`` accepts."""
+    return tuple(_ROBOTS)
+
+
+def load_robot(name: str, **params: object) -> Robot:
+    """Build robot ``name`` with parameters ``params`` overriding its defaults.
+
+    Raises:
+        ValueError: for an unknown robot, an unknown parameter or an invalid value.
+    """
+    if name not in _ROBOTS:
+        raise ValueError(f"unknown robot {name!r}; known robots: {', '.join(_ROBOTS)}")
+    make, params_cls = _ROBOTS[name]
+    known = {f.name for f in dataclasses.fields(params_cls)}
+    unknown = sorted(set(params) - known)
+    if unknown:
+        raise ValueError(f"unknown parameter(s) {unknown} for robot {name!r}")
+    return make(**params)

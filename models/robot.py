@@ -1,0 +1,79 @@
+"""The :class:`Robot` object that ``load_robot`` returns."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, is_dataclass
+from functools import cached_property
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from simgap.models.chain import Chain
+from simgap.models.lagrange import AnalyticModel, build_analytic
+from simgap.models.mjcf import build_spec
+
+
+class Robot:
+    """A robot built from one parameter dataclass.
+
+    Both :meth:`mjcf` (the MuJoCo model) and :meth:`analytic` (the seed's CasADi model) are
+    generated from :attr:`chain`, which is generated from :attr:`params`.
+
+    Args:
+        name: the ``load_robot`` name.
+        params: the parameter dataclass (SI units).
+        chain: the frame tree built from ``params``.
+    """
+
+    def __init__(self, name: str, params: Any, chain: Chain) -> None:
+        if not is_dataclass(params):
+            raise TypeError("params must be a dataclass instance")
+        self.name = name
+        self.params = params
+        self.chain = chain
+
+    def __repr__(self) -> str:
+        return f"Robot({self.name!r}, joints={list(self.joint_names)})"
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The controlled joints, in actuator order."""
+        return tuple(j.name for j in self.chain.actuated)
+
+    @property
+    def ee_bodies(self) -> tuple[str, ...]:
+        """Names of the end-effector bodies (``ee``, or ``ee_left``/``ee_right``)."""
+        names = [f.name for f in self.chain.frames]
+        return ("ee",) if "ee" in names else tuple(n for n in names if n.startswith("ee_"))
+
+    @property
+    def effort(self) -> np.ndarray:
+        """Actuator limits, N m or N, in actuator order."""
+        return np.array([j.effort for j in self.chain.actuated])
+
+    def spec(self) -> mujoco.MjSpec:
+        """A fresh ``MjSpec`` of the nominal model (effects edit a copy of it)."""
+        return build_spec(self.chain, self.name)
+
+    def mjcf(self) -> str:
+        """The nominal MuJoCo model as MJCF text."""
+        return self.spec().to_xml()
+
+    def model(self) -> mujoco.MjModel:
+        """The compiled nominal model."""
+        return self.spec().compile()
+
+    @cached_property
+    def _analytic(self) -> AnalyticModel:
+        return build_analytic(self.chain)
+
+    def analytic(self) -> AnalyticModel:
+        """The seed's analytic model (CasADi functions), built once and cached."""
+        return self._analytic
+
+    def params_dict(self) -> dict[str, Any]:
+        """The parameters as a JSON-friendly dict."""
+        return asdict(self.params)
+
+
