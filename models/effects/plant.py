@@ -1,0 +1,75 @@
+"""A :class:`Plant`: the nominal robot plus effects, compiled once, stepped cheaply."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+
+from simgap.models.effects.base import Effect, EffectRuntime
+from simgap.models.robot import Robot
+
+
+class Plant:
+    """The nominal model of ``robot`` with ``effects`` applied.
+
+    Args:
+        robot: the nominal robot.
+        effects: effect objects (see :func:`simgap.models.effects.make_effect`).
+
+    Attributes:
+        model, data: the compiled MuJoCo model and its data.
+        qpos_idx, qvel_idx: addresses of the controlled joints (actuator order) in
+            ``qpos``/``qvel``; MuJoCo's own order can differ (arm6 stores ``q3`` before ``q2``).
+    """
+
+    def __init__(self, robot: Robot, effects: Sequence[Effect] = ()) -> None:
+        self.robot = robot
+        self.effects = tuple(effects)
+        spec = robot.spec()
+        for e in self.effects:
+            e.validate(robot)
+            e.edit_spec(spec, robot)
+        self.spec = spec
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        ids = [self.model.joint(n).id for n in robot.joint_names]
+        self.qpos_idx = np.asarray(self.model.jnt_qposadr[ids])
+        self.qvel_idx = np.asarray(self.model.jnt_dofadr[ids])
+        self.runtimes: tuple[EffectRuntime, ...] = tuple(
+            rt for e in self.effects if (rt := e.runtime(self.model, robot)) is not None
+        )
+        self._substep_hooks = tuple(
+            rt for rt in self.runtimes
+            if type(rt).before_substep is not EffectRuntime.before_substep
+        )
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Reset every effect's per-episode state."""
+        for rt in self.runtimes:
+            rt.reset(rng)
+
+    def step(self, u: np.ndarray, n_substeps: int) -> None:
+        """Apply command ``u`` (actuator order) through the effects and advance the physics."""
+        for rt in self.runtimes:
+            u = rt.ctrl(u)
+        self.data.ctrl[:] = u
+        if self._substep_hooks:
+            for _ in range(n_substeps):
+                for rt in self._substep_hooks:
+                    rt.before_substep(self.model, self.data)
+                mujoco.mj_step(self.model, self.data)
+        else:
+            mujoco.mj_step(self.model, self.data, nstep=n_substeps)
+
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """True positions and velocities of the controlled joints (actuator order)."""
+        return self.data.qpos[self.qpos_idx].copy(), self.data.qvel[self.qvel_idx].copy()
+
+    def measure(self) -> tuple[np.ndarray, np.ndarray]:
+        """What the encoders report: the true state passed through every effect's ``measure``."""
+        q, qd = self.joint_state()
+        for rt in self.runtimes:
+            q, qd = rt.measure(q, qd)
+        return q, qd
