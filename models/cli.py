@@ -1,0 +1,46 @@
+"""``simgap reproduce``: replay a seed paper's numerical experiment; ``simgap models``: MJCF files."""
+
+from __future__ import annotations
+
+import argparse
+from importlib.resources import files
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``reproduce`` and ``models`` subcommands."""
+    rep = sub.add_parser("reproduce", help="replay a seed paper's numerical experiment")
+    rep.add_argument("seed", choices=["seed001"], help="which paper")
+    rep.add_argument("--out", type=Path, default=Path("results/seed001"))
+    rep.add_argument("--t-end", type=float, default=10.0, help="simulated time, s")
+    rep.set_defaults(func=_reproduce)
+    mod = sub.add_parser("models", help="print or regenerate the packaged MJCF of a robot")
+    mod.add_argument("robot", help="a load_robot name")
+    mod.add_argument("--write", action="store_true", help="rewrite the packaged <robot>.xml")
+    mod.set_defaults(func=_models)
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from simgap.models.arm6.reproduce import reproduce
+
+    summary = reproduce(args.out, t_end=args.t_end)
+    for reading, row in summary.items():
+        print(f"{reading}: " + ", ".join(f"{k}={v:.3g}" for k, v in row.items()))
+    print(f"wrote {args.out}/summary.json, summary.md, fig6.png, trajectory_*.csv")
+    return 0
+
+
+def _models(args: argparse.Namespace) -> int:
+    from simgap.models import load_robot
+
+    robot = load_robot(args.robot)
+    text = robot.mjcf()
+    if not args.write:
+        print(text)
+        return 0
+    target = Path(str(files(f"simgap.models.{robot.name}").joinpath(f"{robot.name}.xml")))
+    tmp = target.with_suffix(".xml.tmp")
+    tmp.write_text(text)
+    tmp.replace(target)
+    print(f"wrote {target}")
+    return 0

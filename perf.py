@@ -1,0 +1,365 @@
+"""Env speed benchmarks: ``simgap perf --out results/perf``.
+
+Two measurements, each against a reference in the same run (the machines are noisy, so
+every measurement is interleaved with its reference, repeated, and reduced by medians):
+
+1. **Per-call ``env.step`` overhead**: the wall time of ``env.step`` minus the time of
+   its physics alone, i.e. ``mj_step(model, data, nstep=frame_skip)`` on the same
+   model replayed along the same trajectory with the same controls. Our envs are
+   measured the same way as Gymnasium's ``Pusher-v5`` and the ratio is printed.
+2. **Vector throughput**: env steps per second of the batched env
+   (``gym.make_vec(..., vectorization_mode="vector_entry_point")``) against a
+   ``SyncVectorEnv`` of the same single env, at the same ``num_envs``.
+
+If the MPC engineer's :mod:`simgap.mpc.bench` exists, its ``run(out, quick)`` is called
+too. Results land in ``<out>/env_step.csv``, ``<out>/vector.csv`` and ``<out>/perf.json``
+/ ``<out>/perf.md`` (command, versions, machine, date).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import datetime
+import importlib
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from tqdm import tqdm
+
+#: The reference env of the overhead benchmark.
+REFERENCE_ENV = "Pusher-v5"
+
+
+def _actions(space: gym.spaces.Box, shape: tuple[int, ...], seed: int) -> np.ndarray:
+    """Uniform random actions within ``space`` (float32), drawn once outside the timing."""
+    rng = np.random.default_rng(seed)
+    low = np.broadcast_to(space.low, shape)
+    high = np.broadcast_to(space.high, shape)
+    return rng.uniform(low, high).astype(space.dtype)
+
+
+class _StepProbe:
+    """One env made with ``gym.make`` and a raw ``MjData`` replaying its physics.
+
+    Args:
+        env_id: a registered id.
+        steps: steps per timed block; shorter than an episode, so no reset is timed.
+        seed: seed of the reset and of the actions.
+        env_kwargs: keyword arguments for ``gym.make``.
+    """
+
+    def __init__(self, env_id: str, steps: int, seed: int, env_kwargs: dict[str, Any]) -> None:
+        self.env_id = env_id
+        self.env = gym.make(env_id, **env_kwargs)
+        limit = self.env.spec.max_episode_steps if self.env.spec else None
+        if limit is not None and steps >= limit:
+            raise ValueError(f"steps per block ({steps}) must be below {env_id}'s limit {limit}")
+        self.unwrapped = self.env.unwrapped
+        self.model: mujoco.MjModel = self.unwrapped.model
+        self.frame_skip = int(self.unwrapped.frame_skip)
+        self.seed = seed
+        self.actions = _actions(self.env.action_space, (steps, *self.env.action_space.shape), seed)
+        # One untimed pass records the start state and the ctrl of every step.
+        self.env.reset(seed=seed)
+        data = self.unwrapped.data
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        self.start = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, data, self.start, spec)
+        self.ctrl = np.empty((steps, self.model.nu))
+        for k, a in enumerate(self.actions):
+            self.env.step(a)
+            self.ctrl[k] = data.ctrl
+        self.raw = mujoco.MjData(self.model)
+
+    def time_env(self) -> float:
+        """Seconds per ``env.step`` over one block."""
+        self.env.reset(seed=self.seed)
+        step = self.env.step
+        t0 = time.perf_counter()
+        for a in self.actions:
+            step(a)
+        return (time.perf_counter() - t0) / len(self.actions)
+
+    def time_physics(self) -> float:
+        """Seconds per ``mj_step(nstep=frame_skip)`` along the same trajectory."""
+        m, d, n = self.model, self.raw, self.frame_skip
+        mujoco.mj_setState(m, d, self.start, mujoco.mjtState.mjSTATE_INTEGRATION)
+        mujoco.mj_forward(m, d)
+        ctrl = d.ctrl
+        t0 = time.perf_counter()
+        for u in self.ctrl:
+            ctrl[:] = u
+            mujoco.mj_step(m, d, nstep=n)
+        return (time.perf_counter() - t0) / len(self.ctrl)
+
+    def close(self) -> None:
+        """Close the env."""
+        self.env.close()
+
+
+def bench_step_overhead(
+    env_ids: list[str], reps: int = 30, steps: int = 50, seed: int = 0, progress: bool = True
+) -> list[dict[str, Any]]:
+    """Median ``env.step`` time, physics time and their difference for each env.
+
+    The envs and their physics replays are timed in an interleaved, per-repetition
+    shuffled order, so machine noise hits all of them alike.
+
+    Args:
+        env_ids: ids to measure; :data:`REFERENCE_ENV` is added if missing.
+        reps: repetitions (blocks) per env.
+        steps: steps per block.
+        seed: seed of resets, actions and the shuffling.
+        progress: show a progress bar.
+
+    Returns:
+        One row per env: ``env_id, frame_skip, step_us, physics_us, overhead_us,
+        overhead_vs_reference, reps, steps``; microseconds, medians over repetitions
+        (``overhead_us`` is the median of the per-repetition differences).
+    """
+    if reps < 1 or steps < 1:
+        raise ValueError(f"reps and steps must be >= 1, got {reps}, {steps}")
+    ids = list(dict.fromkeys([*env_ids, REFERENCE_ENV]))
+    probes = [_StepProbe(i, steps, seed, {}) for i in ids]
+    rng = np.random.default_rng(seed)
+    env_t = np.empty((len(ids), reps))
+    phys_t = np.empty((len(ids), reps))
+    jobs = [(k, kind) for k in range(len(ids)) for kind in (0, 1)]
+    try:
+        for probe in probes:  # warm-up: caches, lazy imports, first-step checker
+            probe.time_env()
+            probe.time_physics()
+        for r in tqdm(range(reps), desc="env.step overhead", disable=not progress, leave=False):
+            for j in rng.permutation(len(jobs)):
+                k, kind = jobs[j]
+                if kind == 0:
+                    env_t[k, r] = probes[k].time_env()
+                else:
+                    phys_t[k, r] = probes[k].time_physics()
+    finally:
+        for probe in probes:
+            probe.close()
+    overhead = np.median(env_t - phys_t, axis=1) * 1e6
+    ref = overhead[ids.index(REFERENCE_ENV)]
+    return [
+        {
+            "env_id": env_id,
+            "frame_skip": probes[k].frame_skip,
+            "step_us": float(np.median(env_t[k]) * 1e6),
+            "physics_us": float(np.median(phys_t[k]) * 1e6),
+            "overhead_us": float(overhead[k]),
+            "overhead_vs_reference": float(overhead[k] / ref),
+            "reps": reps,
+            "steps": steps,
+        }
+        for k, env_id in enumerate(ids)
+    ]
+
+
+def _time_vector(env: gym.vector.VectorEnv, actions: np.ndarray) -> float:
+    """Env steps per second over ``actions`` (steps, num_envs, nu); autoresets included."""
+    step = env.step
+    t0 = time.perf_counter()
+    for a in actions:
+        step(a)
+    return actions.shape[0] * actions.shape[1] / (time.perf_counter() - t0)
+
+
+def bench_vector(
+    env_ids: list[str],
+    num_envs: int = 64,
+    reps: int = 7,
+    steps: int = 40,
+    seed: int = 0,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """Steps per second of the batched env and of a ``SyncVectorEnv``, interleaved.
+
+    Args:
+        env_ids: ids with a vector entry point.
+        num_envs: envs per vector env.
+        reps: repetitions per (env, mode).
+        steps: vector steps per repetition.
+        seed: seed of resets and actions.
+        progress: show a progress bar.
+
+    Returns:
+        One row per (env, mode): ``env_id, mode, num_envs, nthread, steps_per_s`` (median),
+        ``speedup`` (batched over sync), ``reps, steps``.
+    """
+    if num_envs < 1 or reps < 1 or steps < 1:
+        raise ValueError(f"num_envs, reps and steps must be >= 1, got {num_envs}, {reps}, {steps}")
+    rows: list[dict[str, Any]] = []
+    modes = ("vector_entry_point", "sync")
+    for env_id in env_ids:
+        envs = {m: gym.make_vec(env_id, num_envs=num_envs, vectorization_mode=m) for m in modes}
+        rates: dict[str, list[float]] = {m: [] for m in modes}
+        try:
+            space = envs["sync"].action_space
+            actions = _actions(space, (steps, *space.shape), seed)
+            for env in envs.values():
+                env.reset(seed=seed)
+                _time_vector(env, actions[:2])  # warm-up
+            for r in tqdm(range(reps), desc=f"vector {env_id}", disable=not progress, leave=False):
+                for m in modes if r % 2 == 0 else modes[::-1]:
+                    rates[m].append(_time_vector(envs[m], actions))
+        finally:
+            nthread = int(getattr(envs["vector_entry_point"].unwrapped, "nthread", 1))
+            for env in envs.values():
+                env.close()
+        med = {m: float(np.median(v)) for m, v in rates.items()}
+        for m in modes:
+            rows.append({
+                "env_id": env_id,
+                "mode": "batched" if m == "vector_entry_point" else m,
+                "num_envs": num_envs,
+                "nthread": nthread if m == "vector_entry_point" else 1,
+                "steps_per_s": med[m],
+                "speedup": med[m] / med["sync"],
+                "reps": reps,
+                "steps": steps,
+            })
+    return rows
+
+
+def machine_info() -> dict[str, Any]:
+    """Versions, CPU, date and git commit of this run, for the result files."""
+    cpu = platform.processor()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
+    except OSError:
+        pass
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+            cwd=Path(__file__).parent,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit = ""
+    import simgap
+
+    return {
+        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "command": " ".join(["simgap", *sys.argv[1:]]) if sys.argv else "",
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "mujoco": mujoco.__version__,
+        "gymnasium": gym.__version__,
+        "simgap": simgap.__version__,
+        "git_commit": commit,
+        "platform": platform.platform(),
+        "cpu": cpu,
+        "cpu_count": os.cpu_count(),
+        "load_avg_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
+    }
+
+
+def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    """Write ``rows`` (dicts with the same keys) as CSV."""
+    if not rows:
+        return
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        for row in rows:
+            w.writerow({k: f"{v:.6g}" if isinstance(v, float) else v for k, v in row.items()})
+
+
+def _markdown(info: dict[str, Any], step: list[dict], vec: list[dict], mpc: Any) -> str:
+    """A short human-readable report of one run."""
+    lines = ["# simgap perf", "", f"`{info['command']}` on {info['date']}", ""]
+    lines += [f"- {k}: {info[k]}" for k in ("cpu", "cpu_count", "load_avg_1min", "python",
+                                             "numpy", "mujoco", "gymnasium", "git_commit")]
+    if step:
+        lines += ["", "## env.step overhead (us, medians)", "",
+                  "| env | frame_skip | step | physics | overhead | vs Pusher-v5 |",
+                  "| --- | --- | --- | --- | --- | --- |"]
+        lines += [f"| {r['env_id']} | {r['frame_skip']} | {r['step_us']:.1f} | {r['physics_us']:.1f}"
+                  f" | {r['overhead_us']:.1f} | {r['overhead_vs_reference']:.2f} |" for r in step]
+    if vec:
+        lines += ["", "## vector throughput (env steps/s, medians)", "",
+                  "| env | mode | num_envs | nthread | steps/s | speedup |",
+                  "| --- | --- | --- | --- | --- | --- |"]
+        lines += [f"| {r['env_id']} | {r['mode']} | {r['num_envs']} | {r['nthread']}"
+                  f" | {r['steps_per_s']:.0f} | {r['speedup']:.2f} |" for r in vec]
+    if mpc is not None:
+        lines += ["", "## MPC (simgap.mpc.bench)", "", "```", json.dumps(mpc, indent=1,
+                                                                     default=str), "```"]
+    return "\n".join(lines) + "\n"
+
+
+def _our_env_ids() -> list[str]:
+    """The registered simgap arm6 ids (those this benchmark knows how to drive)."""
+    import simgap  # noqa: F401  (registers the envs)
+
+    return [i for i in ("simgap/Arm6Reach-v0", "simgap/Arm6Track-v0") if i in gym.registry]
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the benchmarks selected by ``args`` and write the result files."""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ids = args.env or _our_env_ids()
+    if not ids:
+        raise ValueError("no simgap envs are registered; nothing to benchmark")
+    quick = args.quick
+    info = machine_info()
+    step_rows: list[dict[str, Any]] = []
+    vec_rows: list[dict[str, Any]] = []
+    mpc_result: Any = None
+    if "step" in args.only:
+        step_rows = bench_step_overhead(ids, reps=5 if quick else args.reps,
+                                        steps=20 if quick else 50, seed=args.seed)
+        _write_csv(out / "env_step.csv", step_rows)
+        for r in step_rows:
+            print(f"{r['env_id']:>22}: step {r['step_us']:7.1f} us, physics {r['physics_us']:7.1f}"
+                  f" us, overhead {r['overhead_us']:6.1f} us"
+                  f" ({r['overhead_vs_reference']:.2f}x {REFERENCE_ENV}'s)")
+    if "vector" in args.only:
+        vec_ids = [i for i in ids if gym.spec(i).vector_entry_point is not None]
+        vec_rows = bench_vector(vec_ids, num_envs=args.num_envs, reps=3 if quick else 7,
+                                steps=10 if quick else 40, seed=args.seed)
+        _write_csv(out / "vector.csv", vec_rows)
+        for r in vec_rows:
+            print(f"{r['env_id']:>22} {r['mode']:>7} x{r['num_envs']}: {r['steps_per_s']:9.0f}"
+                  f" steps/s ({r['speedup']:.2f}x sync)")
+    if "mpc" in args.only:
+        try:
+            mpc_bench = importlib.import_module("simgap.mpc.bench")
+        except ModuleNotFoundError as err:
+            if err.name != "simgap.mpc.bench":
+                raise
+            print("simgap.mpc.bench not found; MPC benchmark skipped")
+        else:
+            mpc_result = mpc_bench.run(out=out, quick=quick)
+    info.update({"env_step": step_rows, "vector": vec_rows, "mpc": mpc_result})
+    (out / "perf.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
+    (out / "perf.md").write_text(_markdown(info, step_rows, vec_rows, mpc_result))
+    print(f"wrote {out}/perf.json, perf.md")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``perf`` subcommand."""
+    p = subparsers.add_parser("perf", help="env speed benchmarks (step overhead, vector throughput)",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="results/perf", help="output folder")
+    p.add_argument("--env", action="append", help="env id (repeatable; default: the arm6 envs)")
+    p.add_argument("--only", nargs="+", choices=("step", "vector", "mpc"),
+                   default=["step", "vector", "mpc"], help="which benchmarks to run")
+    p.add_argument("--num-envs", type=int, default=64, help="envs per vector env")
+    p.add_argument("--reps", type=int, default=30, help="repetitions of the overhead benchmark")
+    p.add_argument("--seed", type=int, default=0, help="seed of resets and actions")
+    p.add_argument("--quick", action="store_true", help="a few repetitions only (smoke test)")
+    p.set_defaults(func=run)
