@@ -17,6 +17,7 @@ COMMAND_MODULES = (
     "simgap.baselines.cli",
     "simgap.models.cli",
     "simgap.perf",
+    "simgap.demo",
 )
 
 

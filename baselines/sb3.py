@@ -354,7 +354,8 @@ def train(args: TrainArgs) -> Path:
     }
     _atomic_write_text(config_file, json.dumps(record, indent=2, default=repr) + "\n")
 
-    # --- learn, checkpointing every checkpoint_freq env steps and when interrupted
+    # --- learn, checkpointing every checkpoint_freq env steps and when interrupted; a resumed
+    # run keeps its step count and TensorBoard folder (reset_num_timesteps=False)
     remaining = args.steps - model.num_timesteps
     if remaining <= 0:
         print(f"{out}: already trained {model.num_timesteps} >= {args.steps} steps")
@@ -363,7 +364,7 @@ def train(args: TrainArgs) -> Path:
     callback = AtomicCheckpointCallback(save_freq, str(out / "checkpoints"), name_prefix="model",
                                         save_replay_buffer=bool(config["save_replay_buffer"]))
     try:
-        model.learn(total_timesteps=remaining, callback=callback, reset_num_timesteps=False,
+        model.learn(total_timesteps=remaining, callback=callback, reset_num_timesteps=not args.resume,
                     tb_log_name=args.algo.upper(), progress_bar=args.progress_bar)
     except KeyboardInterrupt:
         path = save_checkpoint(model, out / "checkpoints", bool(config["save_replay_buffer"]))

@@ -70,3 +70,41 @@ class Effect:
     def parameters(self) -> dict[str, float]:
         """The effect's parameters (everything but ``location``) as a dict."""
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "location"}
+
+
+def joint_locations(effect: Effect, robot: Robot, allow_all: bool = True) -> tuple[str, ...]:
+    """The controlled joints an effect's ``location`` names (``"all"``: every one).
+
+    Raises:
+        ValueError: if the location is not a controlled joint of ``robot`` (or ``"all"``).
+    """
+    if allow_all and effect.location == "all":
+        return robot.joint_names
+    if effect.location not in robot.joint_names:
+        allowed = ["all", *robot.joint_names] if allow_all else list(robot.joint_names)
+        raise ValueError(
+            f"{effect.name}: unknown joint {effect.location!r} for robot {robot.name!r}; "
+            f"choose one of {allowed}"
+        )
+    return (effect.location,)
+
+
+def joint_index(robot: Robot, joints: tuple[str, ...]) -> np.ndarray:
+    """Positions of ``joints`` in actuator order (``robot.joint_names``)."""
+    return np.array([robot.joint_names.index(j) for j in joints], dtype=int)
+
+
+def check_body(effect: Effect, robot: Robot) -> None:
+    """Raise ``ValueError`` unless the effect's ``location`` is a (moving) body of ``robot``."""
+    bodies = [f.name for f in robot.chain.frames]
+    if effect.location not in bodies:
+        raise ValueError(
+            f"{effect.name}: unknown body {effect.location!r} for robot {robot.name!r}; "
+            f"choose one of {bodies}"
+        )
+
+
+def check_world(effect: Effect) -> None:
+    """Raise ``ValueError`` unless the effect's ``location`` is ``"world"``."""
+    if effect.location != "world":
+        raise ValueError(f"{effect.name}: location must be 'world', got {effect.location!r}")
