@@ -35,6 +35,7 @@ def run_episodes(
     Returns:
         One dict per episode: ``episode, seed, return, steps, success``, the last step's
         scalar ``info`` entries, and whatever ``policy.stats()`` reports.
+
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")

@@ -26,6 +26,7 @@ class Move:
     Args:
         kind: ``"rx" | "ry" | "rz"`` (turn, rad) or ``"tx" | "ty" | "tz"`` (shift, m).
         value: a number, or the name of the joint coordinate that drives the move.
+
     """
 
     kind: MoveKind
@@ -57,6 +58,7 @@ class Joint:
         springref: spring rest position.
         armature: rotor inertia added to the joint's diagonal (kg m^2 or kg).
         actuated: False for fictitious (elastic) joints that have no motor.
+
     """
 
     name: str
@@ -92,6 +94,7 @@ class Frame:
         inertia: principal moments about the centre of mass along this frame's
             axes, kg m^2.
         radius: radius of the drawn link, m (visual and contact geometry only).
+
     """
 
     name: str
@@ -109,7 +112,7 @@ class Frame:
             raise ValueError(f"frame {self.name}: negative inertia {self.inertia}")
         i1, i2, i3 = self.inertia
         if i1 + i2 < i3 - 1e-12 or i1 + i3 < i2 - 1e-12 or i2 + i3 < i1 - 1e-12:
-            raise ValueError(f"frame {self.name}: inertia {self.inertia} violates the triangle rule")
+            raise ValueError(f"frame {self.name}: inertia {self.inertia} breaks the triangle rule")
 
     @property
     def pseudo_inertia(self) -> np.ndarray:
@@ -133,6 +136,7 @@ class Chain:
         joints: the generalised coordinates, actuated ones first in actuator order.
         gravity: gravity vector in the world frame, m/s^2.
         timestep: the MuJoCo integration step, s.
+
     """
 
     frames: tuple[Frame, ...]
@@ -206,7 +210,7 @@ def move_matrix(move: Move, value: Any, lib: Any = np) -> Any:
 
 
 def frame_transforms(chain: Chain, q: Any, lib: Any = np) -> dict[str, Any]:
-    """Absolute transforms ``A_0i`` of every frame for coordinates ``q`` (in ``joint_names`` order)."""
+    """Absolute transforms ``A_0i`` of every frame for ``q`` (in ``joint_names`` order)."""
     index = {n: k for k, n in enumerate(chain.joint_names)}
     out: dict[str, Any] = {"world": np.eye(4) if lib is np else lib.SX.eye(4)}
     for f in chain.frames:

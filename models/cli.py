@@ -1,4 +1,4 @@
-"""``simgap reproduce``: replay a seed paper's numerical experiment; ``simgap models``: MJCF files."""
+"""``simgap reproduce`` (a seed paper's numerical experiment) and ``simgap models`` (MJCF files)."""
 
 from __future__ import annotations
 

@@ -34,6 +34,7 @@ class AnalyticModel:
         frame_position: ``{frame: Function(q) -> (3,)}`` for every frame origin.
         energy: ``(T, P)`` kinetic and potential energy, for checks.
         actuation: the (n, nu) matrix mapping actuator inputs to generalised forces.
+
     """
 
     mass_matrix: ca.Function
@@ -97,7 +98,7 @@ def build_analytic(chain: Chain) -> AnalyticModel:
         name: ca.Function(f"{name}_position", [q], [tf[:3, 3]], ["q"], ["p"], opts)
         for name, tf in transforms.items() if name != "world"
     }
-    ee_names = ["ee"] if "ee" in transforms else sorted(k for k in transforms if k.startswith("ee_"))
+    ee_names = ["ee"] if "ee" in transforms else sorted(k for k in transforms if k[:3] == "ee_")
     f_ee = ca.Function(
         "ee_position", [q], [ca.vertcat(*[transforms[k][:3, 3] for k in ee_names])], ["q"], ["p"]
     )

@@ -76,7 +76,8 @@ def build_spec(chain: Chain, model_name: str) -> mujoco.MjSpec:
     spec.visual.global_.offheight = 480
 
     world = spec.worldbody
-    world.add_light(name="sun", pos=[0, 0, 4], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    world.add_light(name="sun", pos=[0, 0, 4], dir=[0, 0, -1],
+                    type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
     world.add_geom(
         name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.05],
         rgba=[0.85, 0.85, 0.85, 1], contype=0, conaffinity=0,

@@ -23,6 +23,7 @@ def load_robot(name: str, **params: object) -> Robot:
 
     Raises:
         ValueError: for an unknown robot, an unknown parameter or an invalid value.
+
     """
     if name not in _ROBOTS:
         raise ValueError(f"unknown robot {name!r}; known robots: {', '.join(_ROBOTS)}")

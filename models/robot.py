@@ -24,6 +24,7 @@ class Robot:
         name: the ``load_robot`` name.
         params: the parameter dataclass (SI units).
         chain: the frame tree built from ``params``.
+
     """
 
     def __init__(self, name: str, params: Any, chain: Chain) -> None:

@@ -5,8 +5,7 @@ import numpy as np
 import pytest
 
 import simgap
-from simgap.models.arm6 import Arm6Params
-from simgap.models.arm6 import paper
+from simgap.models.arm6 import Arm6Params, paper
 
 
 @pytest.fixture(scope="module")

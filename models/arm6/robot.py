@@ -26,7 +26,8 @@ def arm6_chain(p: Arm6Params) -> Chain:
                      radius=0.03 + 0.0005 * mass ** 0.5 * 10)
 
     frames = (
-        link("link1", "world", (Move("rz", "q1"), Move("tz", p.a1), Move("rx", -math.pi / 2)), p.m1),
+        link("link1", "world",
+             (Move("rz", "q1"), Move("tz", p.a1), Move("rx", -math.pi / 2)), p.m1),
         link("link2", "link1", (Move("tz", "q3"), Move("rx", "q2")), p.m2),
         link("link3", "link2", (Move("tz", p.a3),), p.m3),
         link("link4", "link3", (Move("tz", p.a4), Move("rx", "q4")), p.m4),

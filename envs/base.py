@@ -1,0 +1,247 @@
+"""``SimgapEnv``: the thin Gymnasium layer over a :class:`~simgap.models.effects.Plant`.
+
+Also holds the array helpers the tasks share with the batched vector env: every function
+here takes arrays with any leading batch shape (``(..., n)``) and never loops over joints.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any, TypeVar
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from simgap.models.chain import Chain, move_matrix
+from simgap.models.effects import Plant
+from simgap.models.effects.base import Effect
+from simgap.models.effects.registry import resolve
+from simgap.models.robot import Robot
+
+ConfigT = TypeVar("ConfigT")
+
+#: MuJoCo warnings that mean the state diverged (MuJoCo then resets ``data`` itself).
+_BAD_STATE_WARNINGS = (
+    int(mujoco.mjtWarning.mjWARN_BADQPOS),
+    int(mujoco.mjtWarning.mjWARN_BADQVEL),
+    int(mujoco.mjtWarning.mjWARN_BADQACC),
+)
+
+
+# ---------------------------------------------------------------------------------------
+# Array helpers shared by the single and the batched envs
+# ---------------------------------------------------------------------------------------
+def make_config(default: ConfigT, config: ConfigT | Mapping[str, Any] | None) -> ConfigT:
+    """The env's configuration: ``default``, a full config object, or overrides of fields.
+
+    Args:
+        default: a fresh ``default_config()``.
+        config: ``None`` (use ``default``), an instance of the same dataclass, or a mapping
+            ``{field: value}`` of overrides (JSON friendly, e.g. from the command line).
+
+    Raises:
+        ValueError: for an unknown field or a config of another type.
+    """
+    if config is None:
+        return default
+    if isinstance(config, type(default)):
+        return config
+    if isinstance(config, Mapping):
+        known = {f.name for f in dataclasses.fields(default)}  # type: ignore[arg-type]
+        unknown = sorted(set(config) - known)
+        if unknown:
+            raise ValueError(f"unknown config field(s) {unknown}; known: {sorted(known)}")
+        fixed = {k: tuple(v) if isinstance(v, list) else v for k, v in config.items()}
+        return dataclasses.replace(default, **fixed)  # type: ignore[type-var]
+    raise ValueError(
+        f"config must be None, a {type(default).__name__} or a mapping, got {type(config).__name__}"
+    )
+
+
+def shrink_ranges(low: np.ndarray, high: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """Joint ranges scaled by ``scale`` about their midpoints (``scale=1`` keeps them)."""
+    mid, half = 0.5 * (low + high), 0.5 * scale * (high - low)
+    return mid - half, mid + half
+
+
+def frame_position(chain: Chain, q: np.ndarray, frame: str = "ee") -> np.ndarray:
+    """World position of ``frame``'s origin for coordinates ``q``: batched forward kinematics.
+
+    Args:
+        chain: the robot's frame tree (``robot.chain``).
+        q: joint coordinates, ``(..., n)`` in ``chain.joint_names`` order (rad or m).
+        frame: the frame whose origin is wanted.
+
+    Returns:
+        ``(..., 3)`` positions, m. Equals MuJoCo's ``xpos`` of the body named ``frame``.
+    """
+    q = np.asarray(q, dtype=float)
+    index = {n: k for k, n in enumerate(chain.joint_names)}
+    path = []
+    name = frame
+    while name != "world":
+        f = chain.frame(name)
+        path.append(f)
+        name = f.parent
+    a = np.broadcast_to(np.eye(4), q.shape[:-1] + (4, 4))
+    for f in reversed(path):
+        for mv in f.moves:
+            a = a @ (_moves_matrix(mv, q[..., index[mv.value]]) if mv.is_joint
+                     else move_matrix(mv, float(mv.value)))
+    return a[..., :3, 3].copy()
+
+
+def _moves_matrix(move: Any, value: np.ndarray) -> np.ndarray:
+    """Batched 4x4 matrices of one joint move for values ``(...,)``."""
+    m = np.broadcast_to(np.eye(4), value.shape + (4, 4)).copy()
+    axis = "xyz".index(move.kind[1])
+    if move.kind[0] == "t":
+        m[..., axis, 3] = value
+        return m
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    c, s = np.cos(value), np.sin(value)
+    m[..., i, i] = c
+    m[..., j, j] = c
+    m[..., i, j] = -s
+    m[..., j, i] = s
+    return m
+
+
+def sq_norm(x: np.ndarray) -> np.ndarray:
+    """Squared Euclidean norm over the last axis, ``(..., n) -> (...)``."""
+    return np.vecdot(x, x)
+
+
+def ctrl_cost(action: np.ndarray) -> np.ndarray:
+    """``|a|^2`` of normalised actions ``(..., nu)`` (dimensionless)."""
+    return np.vecdot(action, action)
+
+
+def vel_cost(qd: np.ndarray) -> np.ndarray:
+    """``|qd|^2 / nu``: the mean squared joint velocity of ``(..., nu)``, (rad/s)^2 or (m/s)^2."""
+    return np.vecdot(qd, qd) / qd.shape[-1]
+
+
+# ---------------------------------------------------------------------------------------
+# The env base class
+# ---------------------------------------------------------------------------------------
+class SimgapEnv(gym.Env, gym.utils.EzPickle):
+    """Base of the simgap envs: a Plant (robot + effects), normalised torques, rendering.
+
+    Subclasses call :meth:`_setup` from ``__init__`` and implement ``reset``/``step`` with
+    :meth:`_apply_action` and :meth:`_reset_state`. Attributes, as Gymnasium's
+    ``MujocoEnv``: ``model``, ``data``, ``frame_skip``, ``dt`` (s), plus ``robot``,
+    ``plant``, ``config`` and ``obs_slices``.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    # The methods below are used by subclasses; only ``render``/``close`` are public.
+    def _setup(
+        self,
+        robot: Robot,
+        config: Any,
+        obs_slices: dict[str, slice],
+        wind: Any,
+        contact: Any,
+        effects: Sequence[str | Effect] | str,
+        render_mode: str | None,
+    ) -> None:
+        """Build the plant, spaces and caches (called once, from ``__init__``)."""
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, "
+                f"got {render_mode!r}"
+            )
+        if isinstance(effects, str | Effect):
+            effects = (effects,)
+        self.robot = robot
+        self.config = config
+        self.plant = Plant(robot, resolve(robot, tuple(effects), wind=wind, contact=contact))
+        self.model: mujoco.MjModel = self.plant.model
+        self.data: mujoco.MjData = self.plant.data
+        self.frame_skip: int = int(config.frame_skip)
+        self.dt: float = float(self.model.opt.timestep) * self.frame_skip
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.dt))}
+        self.render_mode = render_mode
+        self.obs_slices = dict(obs_slices)
+        nu = len(robot.joint_names)
+        n_obs = max(s.stop for s in obs_slices.values())
+        self.action_space = spaces.Box(-1.0, 1.0, (nu,), np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (n_obs,), np.float64)
+        # Caches for a lean step: no per-step lookups or allocations beyond the obs.
+        self._effort = np.asarray(robot.effort, dtype=float)
+        self._action_shape = (nu,)
+        self._action = np.zeros(nu)
+        self._u = np.zeros(nu)
+        self._ee_xpos = self.data.xpos[self.model.body("ee").id]  # live view
+        self._warnings = self.data.warning.number  # live view of MuJoCo's warning counters
+        self._n_bad = 0
+        self._renderer: Any = None
+        self._q_low = np.array([j.range[0] for j in robot.chain.actuated])
+        self._q_high = np.array([j.range[1] for j in robot.chain.actuated])
+
+    def _check_action(self, action: Any) -> np.ndarray:
+        """Validate ``action`` and return it clipped to [-1, 1] (a reused buffer).
+
+        Raises:
+            ValueError: for a wrong shape or a NaN/inf entry.
+        """
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self._action_shape:
+            raise ValueError(f"action must have shape {self._action_shape}, got {a.shape}")
+        if not math.isfinite(a @ a) and not np.isfinite(a).all():
+            raise ValueError(f"action must be finite, got {a}")
+        return np.minimum(np.maximum(a, -1.0, out=self._action), 1.0, out=self._action)
+
+    def _apply_action(self, action: np.ndarray) -> bool:
+        """Step the plant ``frame_skip`` times with torques ``action * effort``.
+
+        Returns:
+            True if MuJoCo reported a diverging state during the step.
+        """
+        np.multiply(action, self._effort, out=self._u)
+        self.plant.step(self._u, self.frame_skip)
+        mujoco.mj_kinematics(self.model, self.data)  # body positions of the new state
+        w = self._warnings
+        n_bad = int(w[3]) + int(w[4]) + int(w[5])
+        if n_bad != self._n_bad:
+            self._n_bad = n_bad
+            return True
+        return False
+
+    def _reset_state(self, q: np.ndarray, qd: np.ndarray) -> None:
+        """Reset MuJoCo data and the effects, then set the controlled joints to ``q, qd``."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[self.plant.qpos_idx] = q
+        self.data.qvel[self.plant.qvel_idx] = qd
+        mujoco.mj_forward(self.model, self.data)
+        self.plant.reset(self.np_random)
+        w = self._warnings
+        self._n_bad = int(sum(int(w[i]) for i in _BAD_STATE_WARNINGS))
+
+    def _markers(self) -> tuple[tuple[np.ndarray, float, tuple[float, float, float, float]], ...]:
+        """Marker spheres the task draws (targets, reference points)."""
+        return ()
+
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        """An ``(480, 640, 3)`` uint8 frame when ``render_mode="rgb_array"``, else ``None``."""
+        if self.render_mode != "rgb_array":
+            if self.render_mode is None:
+                gym.logger.warn("render() called with render_mode=None; pass render_mode")
+            return None
+        if self._renderer is None:
+            from simgap.envs.rendering import SceneRenderer
+
+            self._renderer = SceneRenderer(self.model)
+        return self._renderer.render(self.data, self._markers())
+
+    def close(self) -> None:
+        """Free the renderer."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

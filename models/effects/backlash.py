@@ -1,0 +1,86 @@
+"""``backlash``: a dead zone (gear play) between a motor and its link, modelled physically.
+
+For each backlashed joint ``qj`` of body ``B`` the plant gets:
+
+* a rotor body ``B_qj_rotor``, a sibling of ``B`` at the same place, carrying a new joint
+  named ``qj`` (same type, axis and anchor) whose inertia is the ``rotor`` armature. The
+  actuator ``qj`` still targets the joint called ``qj``, which is now the motor side, and
+  so do :attr:`Plant.qpos_idx` and the encoders: **the encoder reads the motor side**.
+* the original link joint, renamed ``qj_link``, keeps its range, spring and damping;
+* a fixed tendon ``qj_backlash`` of length ``q_motor - q_link``, limited to
+  ``[-width/2, width/2]``: while the play is open no torque passes; at either end the
+  tendon's limit constraint transmits the motor torque to the link.
+
+The two sides start aligned (gap centred). The contact at the ends of the play is MuJoCo's
+soft limit with a time constant of ``max(0.005, 2 timestep)`` s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar
+
+import mujoco
+import numpy as np
+
+from simgap.models.effects.base import Effect, joint_locations
+
+if TYPE_CHECKING:
+    from simgap.models.robot import Robot
+
+#: Mass (kg) and inertia (kg m^2) of the rotor body itself; its real inertia is the joint
+#: armature ``rotor``, the body only needs a non-zero mass to be a moving body in MuJoCo.
+_ROTOR_BODY_MASS, _ROTOR_BODY_INERTIA = 1e-3, 1e-6
+
+
+@dataclass(frozen=True)
+class Backlash(Effect):
+    """Gear play of total ``width`` between motor and link on one joint (or ``all``).
+
+    Args:
+        location: a controlled joint, or ``"all"``.
+        width: total play, rad (m for a slide), >= 0; 0 leaves the model nominal.
+        rotor: motor-side inertia about the joint axis, kg m^2 (kg for a slide), > 0.
+    """
+
+    name: ClassVar[str] = "backlash"
+    location: str = "all"
+    width: float = 0.01
+    rotor: float = 0.01
+
+    def validate(self, robot: Robot) -> None:
+        """Check the joint exists, ``width >= 0`` and ``rotor > 0``."""
+        super().validate(robot)
+        joint_locations(self, robot)
+        if self.width < 0:
+            raise ValueError(f"{self.name}: width must be >= 0, got {self.width}")
+        if self.rotor <= 0:
+            raise ValueError(f"{self.name}: rotor must be > 0, got {self.rotor}")
+
+    def edit_spec(self, spec: mujoco.MjSpec, robot: Robot) -> None:
+        """Split each joint into motor joint, link joint and a limited coupling tendon."""
+        if self.width == 0:
+            return
+        timeconst = max(0.005, 2.0 * spec.option.timestep)
+        for jname in joint_locations(self, robot):
+            link_joint = spec.joint(jname)
+            body = link_joint.parent
+            link_joint.name = f"{jname}_link"
+            rotor = body.parent.add_body(
+                name=f"{body.name}_{jname}_rotor", pos=np.array(body.pos), quat=np.array(body.quat),
+            )
+            rotor.explicitinertial = True
+            rotor.mass = _ROTOR_BODY_MASS
+            rotor.inertia = np.full(3, _ROTOR_BODY_INERTIA)
+            rotor.add_joint(
+                name=jname, type=link_joint.type, axis=np.array(link_joint.axis),
+                pos=np.array(link_joint.pos), armature=float(self.rotor),
+                limited=mujoco.mjtLimited.mjLIMITED_FALSE,
+            )
+            tendon = spec.add_tendon(
+                name=f"{jname}_backlash", limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                range=[-0.5 * self.width, 0.5 * self.width],
+            )
+            tendon.solref_limit = [timeconst, 1.0]
+            tendon.wrap_joint(jname, 1.0)
+            tendon.wrap_joint(f"{jname}_link", -1.0)
