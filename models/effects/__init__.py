@@ -1,5 +1,20 @@
+from simgap.models.effects.backlash import Backlash as Backlash
 from simgap.models.effects.base import Effect as Effect
 from simgap.models.effects.base import EffectRuntime as EffectRuntime
+from simgap.models.effects.contact import Contact as Contact
+from simgap.models.effects.delay import ActuatorDelay as ActuatorDelay
+from simgap.models.effects.friction import JointFriction as JointFriction
+from simgap.models.effects.payload import Payload as Payload
 from simgap.models.effects.plant import Plant as Plant
+from simgap.models.effects.registry import EFFECTS as EFFECTS
+from simgap.models.effects.registry import make_effect as make_effect
+from simgap.models.effects.registry import resolve as resolve
+from simgap.models.effects.sensor_bias import SensorBias as SensorBias
+from simgap.models.effects.spec import parse_spec as parse_spec
+from simgap.models.effects.spec import to_spec as to_spec
+from simgap.models.effects.wind import Wind as Wind
 
-__all__ = ["Effect", "EffectRuntime", "Plant"]
+__all__ = [
+    "EFFECTS", "ActuatorDelay", "Backlash", "Contact", "Effect", "EffectRuntime", "JointFriction",
+    "Payload", "Plant", "SensorBias", "Wind", "make_effect", "parse_spec", "resolve", "to_spec",
+]

@@ -12,7 +12,7 @@ For each backlashed joint ``qj`` of body ``B`` the plant gets:
   tendon's limit constraint transmits the motor torque to the link.
 
 The two sides start aligned (gap centred). The contact at the ends of the play is MuJoCo's
-soft limit with a time constant of ``max(0.005, 2 timestep)`` s.
+soft limit with a time constant of ``max(0.005, 2 timestep)`` s and near-hard impedance.
 """
 
 from __future__ import annotations
@@ -31,6 +31,9 @@ if TYPE_CHECKING:
 #: Mass (kg) and inertia (kg m^2) of the rotor body itself; its real inertia is the joint
 #: armature ``rotor``, the body only needs a non-zero mass to be a moving body in MuJoCo.
 _ROTOR_BODY_MASS, _ROTOR_BODY_INERTIA = 1e-3, 1e-6
+#: Near-hard impedance of the end stops: with MuJoCo's default (0.9, 0.95) arm6's q2 sinks
+#: 0.05 rad past a stop under gravity; with this, about 5e-4 rad under 300 N m.
+_SOLIMP_STOP = (0.999, 0.9999, 0.001, 0.5, 2.0)
 
 
 @dataclass(frozen=True)
@@ -41,6 +44,7 @@ class Backlash(Effect):
         location: a controlled joint, or ``"all"``.
         width: total play, rad (m for a slide), >= 0; 0 leaves the model nominal.
         rotor: motor-side inertia about the joint axis, kg m^2 (kg for a slide), > 0.
+
     """
 
     name: ClassVar[str] = "backlash"
@@ -71,6 +75,7 @@ class Backlash(Effect):
             )
             rotor.explicitinertial = True
             rotor.mass = _ROTOR_BODY_MASS
+            rotor.ipos = np.zeros(3)
             rotor.inertia = np.full(3, _ROTOR_BODY_INERTIA)
             rotor.add_joint(
                 name=jname, type=link_joint.type, axis=np.array(link_joint.axis),
@@ -82,5 +87,6 @@ class Backlash(Effect):
                 range=[-0.5 * self.width, 0.5 * self.width],
             )
             tendon.solref_limit = [timeconst, 1.0]
+            tendon.solimp_limit = list(_SOLIMP_STOP)
             tendon.wrap_joint(jname, 1.0)
             tendon.wrap_joint(f"{jname}_link", -1.0)

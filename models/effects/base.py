@@ -77,6 +77,7 @@ def joint_locations(effect: Effect, robot: Robot, allow_all: bool = True) -> tup
 
     Raises:
         ValueError: if the location is not a controlled joint of ``robot`` (or ``"all"``).
+
     """
     if allow_all and effect.location == "all":
         return robot.joint_names

@@ -25,6 +25,7 @@ class ActuatorDelay(Effect):
     Args:
         location: a controlled joint, or ``"all"``.
         delay: dead time, s (>= 0).
+
     """
 
     name: ClassVar[str] = "actuator_delay"
@@ -58,6 +59,7 @@ class DelayRuntime(EffectRuntime):
         cmd_idx: positions of the delayed actuators in the command vector.
         act_ids: their ids in ``data.ctrl``.
         steps: the delay in substeps (>= 1).
+
     """
 
     def __init__(self, cmd_idx: np.ndarray, act_ids: np.ndarray, steps: int) -> None:

@@ -34,6 +34,7 @@ class JointFriction(Effect):
         location: a controlled joint name, or ``"all"``.
         coulomb: Coulomb friction torque, N m (N for a slide); ``None``: 2 % of the limit.
         viscous: viscous coefficient, N m s/rad (N s/m); ``None``: 1 % of the limit per unit speed.
+
     """
 
     name: ClassVar[str] = "joint_friction"
@@ -67,6 +68,8 @@ class JointFriction(Effect):
         for jname, c, v in zip(joints, coulomb, viscous, strict=True):
             joint = spec.joint(jname)
             joint.frictionloss = joint.frictionloss + float(c)
-            joint.damping = joint.damping + float(v)
+            damping = np.array(joint.damping, float)  # MuJoCo 4: [linear, v|v|, v^3 terms]
+            damping[0] += float(v)
+            joint.damping = damping
             joint.solref_friction = [timeconst, 1.0]
             joint.solimp_friction = list(_SOLIMP_FRICTION)

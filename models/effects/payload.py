@@ -28,6 +28,7 @@ class Payload(Effect):
     Args:
         location: a body of the robot (default the end effector ``ee``).
         mass: payload mass, kg (>= 0).
+
     """
 
     name: ClassVar[str] = "payload"

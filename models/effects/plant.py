@@ -22,6 +22,7 @@ class Plant:
         model, data: the compiled MuJoCo model and its data.
         qpos_idx, qvel_idx: addresses of the controlled joints (actuator order) in
             ``qpos``/``qvel``; MuJoCo's own order can differ (arm6 stores ``q3`` before ``q2``).
+
     """
 
     def __init__(self, robot: Robot, effects: Sequence[Effect] = ()) -> None:
@@ -37,6 +38,13 @@ class Plant:
         ids = [self.model.joint(n).id for n in robot.joint_names]
         self.qpos_idx = np.asarray(self.model.jnt_qposadr[ids])
         self.qvel_idx = np.asarray(self.model.jnt_dofadr[ids])
+        # Link-side joints that effects split off a controlled joint (``<q>_link``, see
+        # backlash.py): set together with their motor joint by :meth:`set_state`.
+        links = [(k, self.model.joint(f"{n}_link").id) for k, n in enumerate(robot.joint_names)
+                 if f"{n}_link" in self._joint_names()]
+        self._follow_src = np.array([k for k, _ in links], dtype=int)
+        self._follow_qpos = np.asarray(self.model.jnt_qposadr[[j for _, j in links]], dtype=int)
+        self._follow_qvel = np.asarray(self.model.jnt_dofadr[[j for _, j in links]], dtype=int)
         self.runtimes: tuple[EffectRuntime, ...] = tuple(
             rt for e in self.effects if (rt := e.runtime(self.model, robot)) is not None
         )
@@ -45,18 +53,38 @@ class Plant:
             if type(rt).before_substep is not EffectRuntime.before_substep
         )
 
+    def _joint_names(self) -> set[str]:
+        return {self.model.joint(i).name for i in range(self.model.njnt)}
+
+    def set_state(self, q: np.ndarray, qd: np.ndarray) -> None:
+        """Set the controlled joints (actuator order) and any link side split off them.
+
+        With backlash the motor and link sides are set equal (play centred). Calls
+        ``mj_forward`` so positions and velocities are consistent.
+        """
+        self.data.qpos[self.qpos_idx] = q
+        self.data.qvel[self.qvel_idx] = qd
+        self.data.qpos[self._follow_qpos] = np.asarray(q, float)[self._follow_src]
+        self.data.qvel[self._follow_qvel] = np.asarray(qd, float)[self._follow_src]
+        mujoco.mj_forward(self.model, self.data)
+
     def reset(self, rng: np.random.Generator) -> None:
         """Reset every effect's per-episode state."""
         for rt in self.runtimes:
             rt.reset(rng)
 
     def step(self, u: np.ndarray, n_substeps: int) -> None:
-        """Apply command ``u`` (actuator order) through the effects and advance the physics."""
+        """Apply command ``u`` (actuator order) through the effects and advance the physics.
+
+        When any effect has a ``before_substep`` hook, ``data.xfrc_applied`` belongs to the
+        effects: it is zeroed before each substep and every hook adds its forces to it.
+        """
         for rt in self.runtimes:
             u = rt.ctrl(u)
         self.data.ctrl[:] = u
         if self._substep_hooks:
             for _ in range(n_substeps):
+                self.data.xfrc_applied[:] = 0.0
                 for rt in self._substep_hooks:
                     rt.before_substep(self.model, self.data)
                 mujoco.mj_step(self.model, self.data)

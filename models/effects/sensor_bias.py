@@ -21,6 +21,7 @@ class SensorBias(Effect):
     Args:
         location: a controlled joint, or ``"all"``.
         bias: offset, rad (m for a slide).
+
     """
 
     name: ClassVar[str] = "sensor_bias"
@@ -44,6 +45,7 @@ class BiasRuntime(EffectRuntime):
 
     Args:
         offset: per-joint offset, rad or m.
+
     """
 
     def __init__(self, offset: np.ndarray) -> None:
