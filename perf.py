@@ -11,9 +11,10 @@ every measurement is interleaved with its reference, repeated, and reduced by me
    (``gym.make_vec(..., vectorization_mode="vector_entry_point")``) against a
    ``SyncVectorEnv`` of the same single env, at the same ``num_envs``.
 
-If the MPC engineer's :mod:`simgap.mpc.bench` exists, its ``run(out, quick)`` is called
-too. Results land in ``<out>/env_step.csv``, ``<out>/vector.csv`` and ``<out>/perf.json``
-/ ``<out>/perf.md`` (command, versions, machine, date).
+If :mod:`simgap.mpc.bench` exists, its ``run`` (or ``bench``) function is called too,
+with whichever of ``out`` (folder) and ``quick`` (bool) it accepts; what it returns goes
+into ``perf.json``. Results land in ``<out>/env_step.csv``, ``<out>/vector.csv`` and
+``<out>/perf.json`` / ``<out>/perf.md`` (command, versions, machine, date).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import argparse
 import csv
 import datetime
 import importlib
+import inspect
 import json
 import os
 import platform
@@ -56,6 +58,7 @@ class _StepProbe:
         steps: steps per timed block; shorter than an episode, so no reset is timed.
         seed: seed of the reset and of the actions.
         env_kwargs: keyword arguments for ``gym.make``.
+
     """
 
     def __init__(self, env_id: str, steps: int, seed: int, env_kwargs: dict[str, Any]) -> None:
@@ -124,8 +127,11 @@ def bench_step_overhead(
 
     Returns:
         One row per env: ``env_id, frame_skip, step_us, physics_us, overhead_us,
-        overhead_vs_reference, reps, steps``; microseconds, medians over repetitions
-        (``overhead_us`` is the median of the per-repetition differences).
+        overhead_vs_reference, ..._min, overhead_us_of_mins, reps, steps``; microseconds,
+        medians over repetitions (``overhead_us`` is the median of the per-repetition
+        differences); the ``min`` columns are the fastest repetition, a second estimate
+        that machine load disturbs less.
+
     """
     if reps < 1 or steps < 1:
         raise ValueError(f"reps and steps must be >= 1, got {reps}, {steps}")
@@ -159,6 +165,9 @@ def bench_step_overhead(
             "physics_us": float(np.median(phys_t[k]) * 1e6),
             "overhead_us": float(overhead[k]),
             "overhead_vs_reference": float(overhead[k] / ref),
+            "step_us_min": float(env_t[k].min() * 1e6),
+            "physics_us_min": float(phys_t[k].min() * 1e6),
+            "overhead_us_of_mins": float((env_t[k].min() - phys_t[k].min()) * 1e6),
             "reps": reps,
             "steps": steps,
         }
@@ -194,36 +203,45 @@ def bench_vector(
         progress: show a progress bar.
 
     Returns:
-        One row per (env, mode): ``env_id, mode, num_envs, nthread, steps_per_s`` (median),
-        ``speedup`` (batched over sync), ``reps, steps``.
+        One row per (env, mode): ``env_id, mode`` (``batched``, ``batched_1thread``,
+        ``sync``), ``num_envs, nthread, steps_per_s`` (median), ``speedup`` (over sync),
+        ``reps, steps``.
+
     """
     if num_envs < 1 or reps < 1 or steps < 1:
         raise ValueError(f"num_envs, reps and steps must be >= 1, got {num_envs}, {reps}, {steps}")
     rows: list[dict[str, Any]] = []
-    modes = ("vector_entry_point", "sync")
+    # mode -> (make_vec's vectorization_mode, extra kwargs); "batched_1thread" shows how
+    # much of the speedup is threads and how much is the leaner step.
+    modes = {"batched": ("vector_entry_point", {}),
+             "batched_1thread": ("vector_entry_point", {"nthread": 1}),
+             "sync": ("sync", {})}
     for env_id in env_ids:
-        envs = {m: gym.make_vec(env_id, num_envs=num_envs, vectorization_mode=m) for m in modes}
+        envs = {m: gym.make_vec(env_id, num_envs=num_envs, vectorization_mode=v, **kw)
+                for m, (v, kw) in modes.items()}
         rates: dict[str, list[float]] = {m: [] for m in modes}
+        order = list(modes)
         try:
             space = envs["sync"].action_space
             actions = _actions(space, (steps, *space.shape), seed)
             for env in envs.values():
                 env.reset(seed=seed)
                 _time_vector(env, actions[:2])  # warm-up
-            for r in tqdm(range(reps), desc=f"vector {env_id}", disable=not progress, leave=False):
-                for m in modes if r % 2 == 0 else modes[::-1]:
+            for _ in tqdm(range(reps), desc=f"vector {env_id}", disable=not progress, leave=False):
+                for m in order:
                     rates[m].append(_time_vector(envs[m], actions))
+                order = order[1:] + order[:1]  # rotate who goes first
+            threads = {m: int(getattr(e.unwrapped, "nthread", 1)) for m, e in envs.items()}
         finally:
-            nthread = int(getattr(envs["vector_entry_point"].unwrapped, "nthread", 1))
             for env in envs.values():
                 env.close()
         med = {m: float(np.median(v)) for m, v in rates.items()}
         for m in modes:
             rows.append({
                 "env_id": env_id,
-                "mode": "batched" if m == "vector_entry_point" else m,
+                "mode": m,
                 "num_envs": num_envs,
-                "nthread": nthread if m == "vector_entry_point" else 1,
+                "nthread": threads[m],
                 "steps_per_s": med[m],
                 "speedup": med[m] / med["sync"],
                 "reps": reps,
@@ -237,7 +255,8 @@ def machine_info() -> dict[str, Any]:
     cpu = platform.processor()
     try:
         with open("/proc/cpuinfo") as f:
-            cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
+            names = [ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")]
+        cpu = names[0] if names else cpu
     except OSError:
         pass
     try:
@@ -285,8 +304,9 @@ def _markdown(info: dict[str, Any], step: list[dict], vec: list[dict], mpc: Any)
         lines += ["", "## env.step overhead (us, medians)", "",
                   "| env | frame_skip | step | physics | overhead | vs Pusher-v5 |",
                   "| --- | --- | --- | --- | --- | --- |"]
-        lines += [f"| {r['env_id']} | {r['frame_skip']} | {r['step_us']:.1f} | {r['physics_us']:.1f}"
-                  f" | {r['overhead_us']:.1f} | {r['overhead_vs_reference']:.2f} |" for r in step]
+        lines += [f"| {r['env_id']} | {r['frame_skip']} | {r['step_us']:.1f}"
+                  f" | {r['physics_us']:.1f} | {r['overhead_us']:.1f}"
+                  f" | {r['overhead_vs_reference']:.2f} |" for r in step]
     if vec:
         lines += ["", "## vector throughput (env steps/s, medians)", "",
                   "| env | mode | num_envs | nthread | steps/s | speedup |",
@@ -342,7 +362,12 @@ def run(args: argparse.Namespace) -> int:
                 raise
             print("simgap.mpc.bench not found; MPC benchmark skipped")
         else:
-            mpc_result = mpc_bench.run(out=out, quick=quick)
+            fn = getattr(mpc_bench, "run", None) or getattr(mpc_bench, "bench", None)
+            if not callable(fn):
+                raise ValueError("simgap.mpc.bench has no run() or bench() function")
+            accepted = inspect.signature(fn).parameters
+            kwargs = {k: v for k, v in (("out", out), ("quick", quick)) if k in accepted}
+            mpc_result = fn(**kwargs)
     info.update({"env_step": step_rows, "vector": vec_rows, "mpc": mpc_result})
     (out / "perf.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
     (out / "perf.md").write_text(_markdown(info, step_rows, vec_rows, mpc_result))
@@ -352,8 +377,10 @@ def run(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``perf`` subcommand."""
-    p = subparsers.add_parser("perf", help="env speed benchmarks (step overhead, vector throughput)",
-                              description=__doc__.splitlines()[0])
+    p = subparsers.add_parser(
+        "perf", help="env speed benchmarks (step overhead, vector throughput)",
+        description=__doc__.splitlines()[0],
+    )
     p.add_argument("--out", default="results/perf", help="output folder")
     p.add_argument("--env", action="append", help="env id (repeatable; default: the arm6 envs)")
     p.add_argument("--only", nargs="+", choices=("step", "vector", "mpc"),

@@ -18,18 +18,16 @@ from gymnasium import spaces
 
 from simgap.models.chain import Chain, move_matrix
 from simgap.models.effects import Plant
-from simgap.models.effects.base import Effect
+from simgap.models.effects.base import Effect, EffectRuntime
 from simgap.models.effects.registry import resolve
 from simgap.models.robot import Robot
 
 ConfigT = TypeVar("ConfigT")
 
 #: MuJoCo warnings that mean the state diverged (MuJoCo then resets ``data`` itself).
-_BAD_STATE_WARNINGS = (
-    int(mujoco.mjtWarning.mjWARN_BADQPOS),
-    int(mujoco.mjtWarning.mjWARN_BADQVEL),
-    int(mujoco.mjtWarning.mjWARN_BADQACC),
-)
+_W_QPOS = int(mujoco.mjtWarning.mjWARN_BADQPOS)
+_W_QVEL = int(mujoco.mjtWarning.mjWARN_BADQVEL)
+_W_QACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
 
 # ---------------------------------------------------------------------------------------
@@ -45,6 +43,7 @@ def make_config(default: ConfigT, config: ConfigT | Mapping[str, Any] | None) ->
 
     Raises:
         ValueError: for an unknown field or a config of another type.
+
     """
     if config is None:
         return default
@@ -78,6 +77,7 @@ def frame_position(chain: Chain, q: np.ndarray, frame: str = "ee") -> np.ndarray
 
     Returns:
         ``(..., 3)`` positions, m. Equals MuJoCo's ``xpos`` of the body named ``frame``.
+
     """
     q = np.asarray(q, dtype=float)
     index = {n: k for k, n in enumerate(chain.joint_names)}
@@ -180,22 +180,30 @@ class SimgapEnv(gym.Env, gym.utils.EzPickle):
         self._u = np.zeros(nu)
         self._ee_xpos = self.data.xpos[self.model.body("ee").id]  # live view
         self._warnings = self.data.warning.number  # live view of MuJoCo's warning counters
+        self._qpos, self._qvel = self.data.qpos, self.data.qvel
+        self._qpos_idx, self._qvel_idx = self.plant.qpos_idx, self.plant.qvel_idx
+        self._measure_hooks = tuple(
+            rt for rt in self.plant.runtimes if type(rt).measure is not EffectRuntime.measure
+        )
         self._n_bad = 0
         self._renderer: Any = None
-        self._q_low = np.array([j.range[0] for j in robot.chain.actuated])
-        self._q_high = np.array([j.range[1] for j in robot.chain.actuated])
 
     def _check_action(self, action: Any) -> np.ndarray:
         """Validate ``action`` and return it clipped to [-1, 1] (a reused buffer).
 
         Raises:
             ValueError: for a wrong shape or a NaN/inf entry.
+
         """
-        a = np.asarray(action, dtype=np.float64)
+        if type(action) is np.ndarray and action.dtype.kind == "f":
+            a = action
+        else:
+            a = np.asarray(action, dtype=np.float64)
         if a.shape != self._action_shape:
             raise ValueError(f"action must have shape {self._action_shape}, got {a.shape}")
         if not math.isfinite(a @ a) and not np.isfinite(a).all():
             raise ValueError(f"action must be finite, got {a}")
+        # One cast-and-clip into the float64 buffer (np.clip costs twice as much).
         return np.minimum(np.maximum(a, -1.0, out=self._action), 1.0, out=self._action)
 
     def _apply_action(self, action: np.ndarray) -> bool:
@@ -203,26 +211,33 @@ class SimgapEnv(gym.Env, gym.utils.EzPickle):
 
         Returns:
             True if MuJoCo reported a diverging state during the step.
+
         """
         np.multiply(action, self._effort, out=self._u)
         self.plant.step(self._u, self.frame_skip)
         mujoco.mj_kinematics(self.model, self.data)  # body positions of the new state
         w = self._warnings
-        n_bad = int(w[3]) + int(w[4]) + int(w[5])
+        n_bad = int(w[_W_QPOS]) + int(w[_W_QVEL]) + int(w[_W_QACC])
         if n_bad != self._n_bad:
             self._n_bad = n_bad
             return True
         return False
 
+    def _measure(self) -> tuple[np.ndarray, np.ndarray]:
+        """``Plant.measure()`` without its identity hooks: fresh ``q, qd`` (actuator order)."""
+        q = self._qpos[self._qpos_idx]  # fancy indexing copies
+        qd = self._qvel[self._qvel_idx]
+        for rt in self._measure_hooks:
+            q, qd = rt.measure(q, qd)
+        return q, qd
+
     def _reset_state(self, q: np.ndarray, qd: np.ndarray) -> None:
         """Reset MuJoCo data and the effects, then set the controlled joints to ``q, qd``."""
         mujoco.mj_resetData(self.model, self.data)
-        self.data.qpos[self.plant.qpos_idx] = q
-        self.data.qvel[self.plant.qvel_idx] = qd
-        mujoco.mj_forward(self.model, self.data)
+        self.plant.set_state(q, qd)  # also aligns backlash link sides; calls mj_forward
         self.plant.reset(self.np_random)
         w = self._warnings
-        self._n_bad = int(sum(int(w[i]) for i in _BAD_STATE_WARNINGS))
+        self._n_bad = int(w[_W_QPOS]) + int(w[_W_QVEL]) + int(w[_W_QACC])
 
     def _markers(self) -> tuple[tuple[np.ndarray, float, tuple[float, float, float, float]], ...]:
         """Marker spheres the task draws (targets, reference points)."""

@@ -38,13 +38,14 @@ class SceneRenderer:
         distance: camera distance from ``lookat``, m.
         azimuth: camera azimuth, degrees.
         elevation: camera elevation, degrees (negative looks down).
+
     """
 
     def __init__(
         self,
         model: mujoco.MjModel,
-        lookat: tuple[float, float, float] = (0.0, 0.45, 0.45),
-        distance: float = 2.6,
+        lookat: tuple[float, float, float] = (0.0, 0.35, 0.55),
+        distance: float = 3.0,
         azimuth: float = 150.0,
         elevation: float = -20.0,
     ) -> None:
@@ -66,6 +67,7 @@ class SceneRenderer:
         Args:
             data: the state to draw (its kinematics must be current).
             markers: ``(position (3,) m, radius m, rgba)`` spheres drawn on top.
+
         """
         self._renderer.update_scene(data, camera=self.camera)
         scene = self._renderer.scene

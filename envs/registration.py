@@ -1,0 +1,41 @@
+"""The one place that registers simgap's Gymnasium ids (called on ``import simgap``)."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import gymnasium as gym
+
+
+class EnvEntry(NamedTuple):
+    """One registered id: lazy string entry points and the time limit."""
+
+    id: str
+    entry_point: str
+    max_episode_steps: int
+    vector_entry_point: str | None = None
+
+
+#: Every registered env, in listing order (``simgap envs``).
+ENV_SPECS: tuple[EnvEntry, ...] = (
+    EnvEntry("simgap/Arm6Reach-v0", "simgap.envs.arm6_reach_v0:Arm6ReachEnv", 200,
+             "simgap.envs.vector:make_reach_vec"),
+    EnvEntry("simgap/Arm6Track-v0", "simgap.envs.arm6_track_v0:Arm6TrackEnv", 250,
+             "simgap.envs.vector:make_track_vec"),
+)
+
+
+def register_envs() -> None:
+    """Register every id in :data:`ENV_SPECS` (a no-op for ids already registered)."""
+    for spec in ENV_SPECS:
+        if spec.id in gym.registry:
+            continue
+        gym.register(
+            id=spec.id, entry_point=spec.entry_point, max_episode_steps=spec.max_episode_steps,
+            vector_entry_point=spec.vector_entry_point,
+        )
+
+
+def env_ids() -> tuple[str, ...]:
+    """The registered simgap ids, in listing order."""
+    return tuple(spec.id for spec in ENV_SPECS)
