@@ -164,7 +164,7 @@ class Arm6ReachEnv(SimgapEnv):
     Seed 001's six-degree manipulator (five hinges and the slide ``q3``, masses and lengths
     in SI) must bring its gripper (body ``ee``, the origin of the seed's frame O6) to a
     target point and keep it there. The target is the gripper position of a random joint
-    configuration, so it is always reachable. Physics: MuJoCo, RK4, timestep 0.002 s;
+    configuration, so it is always reachable. Physics: MuJoCo, implicitfast, timestep 0.002 s;
     each step applies the action for ``frame_skip`` = 10 timesteps, so ``dt`` = 0.002 *
     frame_skip = 0.02 s (50 Hz). The robot is the nominal model unless ``effects``,
     ``wind`` or ``contact`` turn it into a plant (``simgap.models.effects``). With

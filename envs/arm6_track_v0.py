@@ -257,7 +257,7 @@ class Arm6TrackEnv(SimgapEnv):
     clipped to its range shrunk by 10 %, then mapped through the forward kinematics.
     ``env.unwrapped.reference(t)`` gives the reference at any time ``t`` (s since reset,
     float or array) for controllers that preview the task. Physics as in Arm6Reach-v0:
-    RK4, timestep 0.002 s, ``dt`` = 0.002 * frame_skip = 0.02 s. ``render()`` draws the
+    implicitfast, timestep 0.002 s, ``dt`` = 0.002 * frame_skip = 0.02 s. ``render()`` draws the
     reference point (red) and the path (grey).
 
     ## Action Space

@@ -3,7 +3,7 @@
 ``gym.make_vec("simgap/Arm6Reach-v0", num_envs=64)`` (or with
 ``vectorization_mode="vector_entry_point"``) returns :class:`Arm6ReachVectorEnv`;
 ``simgap/Arm6Track-v0`` gives :class:`Arm6TrackVectorEnv`. Each step writes every env's
-torques into the batch's ``ctrl`` rows and runs all envs' ``frame_skip`` RK4 substeps in
+torques into the batch's ``ctrl`` rows and runs all envs' ``frame_skip`` physics substeps in
 one ``Batch.step`` call on a thread pool (MuJoCo's batch: bit-identical to one ``MjData``
 per env at any thread count); there is no Python loop over envs or joints in a step.
 Task math (target and path sampling, rewards, success) is the single env's

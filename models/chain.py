@@ -136,6 +136,8 @@ class Chain:
         joints: the generalised coordinates, actuated ones first in actuator order.
         gravity: gravity vector in the world frame, m/s^2.
         timestep: the MuJoCo integration step, s.
+        integrator: MuJoCo's integrator: ``"implicitfast"`` (default: damping and springs
+            implicit, a quarter of RK4's cost per step) or ``"RK4"``, ``"Euler"``, ``"implicit"``.
 
     """
 
@@ -143,6 +145,7 @@ class Chain:
     joints: tuple[Joint, ...]
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
     timestep: float = 0.002
+    integrator: str = "implicitfast"
 
     def __post_init__(self) -> None:
         names = {"world"}

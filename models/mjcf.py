@@ -70,7 +70,7 @@ def build_spec(chain: Chain, model_name: str) -> mujoco.MjSpec:
     spec.modelname = model_name
     spec.option.timestep = chain.timestep
     spec.option.gravity = np.asarray(chain.gravity, float)
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
+    spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{chain.integrator.upper()}")
     spec.compiler.degree = False
     spec.visual.global_.offwidth = 640
     spec.visual.global_.offheight = 480

@@ -106,6 +106,7 @@ def test_energy_conserved_unforced_undamped(arm6):
     data = mujoco.MjData(model)
     model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_ENERGY
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_LIMIT  # a free swing, no limit impacts
+    model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
     data.qpos[qadr] = [0.0, 0.6, 0.2, 0.3, 0.0, 0.0]
     data.qvel[vadr] = [0.8, 0.0, 0.0, 0.0, 0.5, 0.3]
     an = robot.analytic()

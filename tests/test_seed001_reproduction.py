@@ -19,6 +19,7 @@ def test_replay_matches_mujoco_under_the_papers_forces():
     model = robot.model()
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_LIMIT
     model.opt.timestep = 1e-4
+    model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
     data = mujoco.MjData(model)
     ids = [model.joint(n).id for n in robot.joint_names]
     data.qfrc_applied[model.jnt_dofadr[ids]] = q_force
