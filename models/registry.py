@@ -6,10 +6,12 @@ import dataclasses
 from collections.abc import Callable
 
 from simgap.models.arm6 import Arm6Params, make_arm6
+from simgap.models.crane import CraneParams, make_crane
 from simgap.models.robot import Robot
 
 _ROBOTS: dict[str, tuple[Callable[..., Robot], type]] = {
     "arm6": (make_arm6, Arm6Params),
+    "crane": (make_crane, CraneParams),
 }
 
 
