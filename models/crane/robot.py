@@ -21,7 +21,6 @@ import math
 from functools import cached_property
 
 import casadi as ca
-import mujoco
 import numpy as np
 
 from simgap.models.chain import Chain, Frame, Joint, Move, frame_transforms
