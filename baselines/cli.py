@@ -30,6 +30,7 @@ def rl_module(name: str = "sb3") -> ModuleType:
 
     Raises:
         ValueError: torch / stable-baselines3 / rsl-rl-lib are missing.
+
     """
     try:
         return __import__(f"simgap.baselines.{name}", fromlist=[name])
@@ -55,7 +56,7 @@ def _json_dict(text: str) -> dict[str, Any]:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``train`` and ``evaluate`` to the ``simgap`` parser."""
-    p = subparsers.add_parser("train", help="train an RL baseline (SB3 PPO/SAC)",
+    p = subparsers.add_parser("train", help="train an RL baseline (SB3 PPO/SAC, rsl-rl PPO)",
                               description=cmd_train.__doc__)
     p.add_argument("--env", required=True, help="env id, e.g. simgap/Arm6Reach-v0")
     p.add_argument("--algo", required=True, choices=ALGO_CHOICES, help="RL algorithm")
@@ -70,6 +71,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--env-kwargs", type=_json_dict, default={},
                    help="JSON object of gym.make keyword arguments")
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    p.add_argument("--torch-threads", type=int, default=1,
+                   help="torch CPU threads (default 1: fastest for small MLPs; 0: torch default)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (0, 1, 2)")
     p.set_defaults(func=cmd_train)
@@ -79,7 +82,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--env", default=None,
                    help="env id (default: the env the checkpoint was trained on)")
     p.add_argument("--policy", required=True,
-                   help="'random', a checkpoint .zip or a run directory")
+                   help="'random', an SB3 .zip or rsl-rl .pt checkpoint, or a run directory")
     p.add_argument("--episodes", type=int, default=10, help="episodes (default 10)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     p.add_argument("--out", type=Path, default=None, help="folder for the per-episode CSV")
@@ -91,18 +94,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def cmd_train(args: argparse.Namespace) -> int:
     """Train an RL baseline; checkpoints, config.json and TensorBoard logs go to --out."""
-    if args.algo == "rslrl_ppo":
-        raise ValueError(
-            "--algo rslrl_ppo is not available yet: the rsl-rl-lib VecEnv adapter comes with "
-            "the leaderboard issue; use --algo ppo or --algo sac"
-        )
-    sb3 = rl_module("sb3")
-    train_args = sb3.TrainArgs(
+    from simgap.baselines.runs import TrainArgs
+
+    train_args = TrainArgs(
         env_id=args.env, algo=args.algo, steps=args.steps, seed=args.seed, out=args.out,
         config=args.config, resume=args.resume, n_envs=args.n_envs, env_kwargs=args.env_kwargs,
-        device=args.device, progress_bar=not args.no_progress, verbose=args.verbose,
+        device=args.device, torch_threads=args.torch_threads or None,
+        progress_bar=not args.no_progress, verbose=args.verbose,
     )
-    path = sb3.train(train_args)
+    module = rl_module("rslrl" if args.algo == "rslrl_ppo" else "sb3")
+    path = module.train(train_args)
     print(f"model: {path}")
     return 0
 
@@ -118,6 +119,18 @@ def _env_of_run(policy: str) -> str | None:
             except json.JSONDecodeError:
                 return None
     return None
+
+
+def load_policy(path: str) -> Any:
+    """An RL checkpoint (file or run directory) as a Policy: rsl-rl ``.pt`` or SB3 ``.zip``."""
+    p = Path(path)
+    run = p / "config.json" if p.is_dir() else p.parent / "config.json"
+    is_rslrl = p.suffix == ".pt" or (
+        run.is_file() and json.loads(run.read_text()).get("algo") == "rslrl_ppo"
+    )
+    if is_rslrl:
+        return rl_module("rslrl").RslRlPolicy.load(p)
+    return rl_module("sb3").SB3Policy.load(p)
 
 
 def summarize(rows: list[dict[str, Any]]) -> dict[str, float]:
@@ -147,6 +160,7 @@ def write_csv(rows: list[dict[str, Any]], path: Path) -> None:
         writer = csv.DictWriter(f, fieldnames=columns)
         writer.writeheader()
         writer.writerows(rows)
+    os.chmod(tmp, 0o644)  # mkstemp makes it private
     os.replace(tmp, path)
 
 
@@ -162,7 +176,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         make_policy = RandomPolicy.from_env
         tag = "random"
     else:
-        policy = rl_module("sb3").SB3Policy.load(args.policy)
+        policy = load_policy(args.policy)  # says which extra to install if torch is missing
+        import torch
+
+        torch.set_num_threads(1)  # small MLPs, one observation at a time: fastest on one thread
         make_policy = policy.check
         tag = Path(args.policy).stem if Path(args.policy).is_file() else Path(args.policy).name
     rows = run_episodes(env_id, make_policy, args.episodes, seed=args.seed,

@@ -1,17 +1,19 @@
 """Stable-Baselines3 PPO and SAC baselines: train, checkpoint, resume, and load as a Policy.
 
-Read it top to bottom: :class:`TrainArgs` (what a run needs), the config files (hyper-parameters,
-kept apart from the envs in ``baselines/configs/``), the checkpoint files, then :func:`train`,
-one linear function, and :class:`SB3Policy`, which turns a saved model into a :class:`Policy`.
+Read it top to bottom: the config files (hyper-parameters, kept apart from the envs in
+``baselines/configs/``), the checkpoint files, then :func:`train`, one linear function over a
+:class:`~simgap.baselines.runs.TrainArgs`, and :class:`SB3Policy`, which turns a saved model
+into a :class:`~simgap.baselines.policy.Policy`.
 
 A run directory ``OUT`` holds::
 
-    OUT/config.json                         algo, hyper-parameters, env id/kwargs/config, seed, versions
+    OUT/config.json                         algo, hyper-parameters, env id/kwargs/config, seed,
+                                            versions
     OUT/checkpoints/model_<N>_steps.zip     periodic checkpoints (N = env steps done)
     OUT/checkpoints/vecnormalize_<N>_steps.pkl  the matching observation/reward normalisation
     OUT/checkpoints/replay_buffer.pkl       latest replay buffer (SAC, if ``save_replay_buffer``)
     OUT/model.zip, OUT/vecnormalize.pkl     the final model
-    OUT/tb/<ALGO>_1/events.out.tfevents.*   TensorBoard logs (SB3's tags: rollout/, train/, time/)
+    OUT/tb/<ALGO>_1/events.out.tfevents.*   TensorBoard: SB3's rollout/ train/ time/, charts/
 
 Every file is written to a temporary name and renamed, so an interrupted run never leaves a
 half-written checkpoint behind, and a second ``train`` into ``OUT`` refuses unless ``resume``.
@@ -22,16 +24,11 @@ This module imports torch and stable-baselines3; import it only on the RL code p
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import pickle
-import platform
 import random
 import re
 import sys
-import tempfile
-from dataclasses import dataclass, field
-from importlib import metadata, resources
 from pathlib import Path
 from typing import Any
 
@@ -40,10 +37,14 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import CheckpointCallback
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
+
+from simgap.baselines import runs
+from simgap.baselines.runs import TrainArgs as TrainArgs
+from simgap.baselines.runs import env_slug as env_slug
 
 #: The SB3 algorithms by CLI name (``rslrl_ppo`` lives in :mod:`simgap.baselines.rslrl`).
 ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
@@ -65,99 +66,12 @@ CONFIG_KEYS = frozenset(
 CHECKPOINT_RE = re.compile(r"^model_(\d+)_steps\.zip$")
 
 
-@dataclass
-class TrainArgs:
-    """Everything a training run needs; the CLI (``simgap train``) fills it in."""
-
-    env_id: str
-    """Gymnasium id of the task, e.g. ``simgap/Arm6Reach-v0``."""
-    algo: str = "ppo"
-    """``ppo`` or ``sac`` (stable-baselines3)."""
-    steps: int = 100_000
-    """Total env steps of the run (a resumed run continues up to this total). PPO rounds up
-    to whole rollouts of ``n_steps * n_envs``."""
-    seed: int = 0
-    """Seed of torch, numpy and the envs (env k gets ``seed + k``)."""
-    out: Path = Path("runs/run")
-    """Run directory: config.json, checkpoints, TensorBoard logs, the final model."""
-    config: Path | None = None
-    """A JSON file merged over the default and per-env configs (``baselines/configs/``)."""
-    resume: bool = False
-    """Continue from the latest checkpoint in ``out`` (its config.json wins over ``config``)."""
-    n_envs: int | None = None
-    """Number of parallel envs (``DummyVecEnv``); ``None`` takes the config's ``n_envs``."""
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-    """Keyword arguments for ``gym.make`` (``wind``, ``effects`` ...)."""
-    device: str = "cpu"
-    """Torch device; small MLP policies run fastest on the CPU."""
-    progress_bar: bool = True
-    """Show a tqdm/rich progress bar."""
-    verbose: int = 0
-    """SB3 verbosity (1 prints the log tables)."""
-
-
 # ---------------------------------------------------------------- config files
 
 
-def env_slug(env_id: str) -> str:
-    """The config-file stem of an env id: ``simgap/Arm6Reach-v0`` -> ``arm6reach``."""
-    name = env_id.split(":")[-1].split("/")[-1]
-    name = re.sub(r"-v\d+$", "", name)
-    return re.sub(r"[^0-9a-z]", "", name.lower())
-
-
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    """``base`` updated by ``over``, recursively for nested dicts (neither is modified)."""
-    out = dict(base)
-    for key, value in over.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
-        else:
-            out[key] = value
-    return out
-
-
-def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        data = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise ValueError(f"config file {path} does not exist") from None
-    except json.JSONDecodeError as err:
-        raise ValueError(f"config file {path} is not valid JSON: {err}") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"config file {path} must hold a JSON object")
-    return data
-
-
 def load_config(env_id: str, algo: str, path: Path | None = None) -> dict[str, Any]:
-    """The hyper-parameters of ``algo`` on ``env_id``.
-
-    ``configs/default_<algo>.json``, then ``configs/<slug>_<algo>.json`` if it exists, then
-    ``path``, each merged over the previous one (nested dicts key by key).
-
-    Args:
-        env_id: Gymnasium id.
-        algo: ``ppo`` or ``sac``.
-        path: optional user config file.
-
-    Returns:
-        The merged config, with ``sources`` listing the files used.
-    """
-    folder = resources.files("simgap.baselines").joinpath("configs")
-    sources = [f"default_{algo}.json"]
-    config = json.loads(folder.joinpath(sources[0]).read_text())
-    env_file = folder.joinpath(f"{env_slug(env_id)}_{algo}.json")
-    if env_file.is_file():
-        config = _merge(config, json.loads(env_file.read_text()))
-        sources.append(env_file.name)
-    if path is not None:
-        config = _merge(config, _read_json(path))
-        sources.append(str(path))
-    unknown = set(config) - CONFIG_KEYS
-    if unknown:
-        raise ValueError(f"unknown config keys {sorted(unknown)}; allowed: {sorted(CONFIG_KEYS)}")
-    config["sources"] = sources
-    return config
+    """The merged config of ``algo`` on ``env_id`` (see :func:`runs.load_config`)."""
+    return runs.load_config(env_id, algo, path, CONFIG_KEYS)
 
 
 def _policy_kwargs(config: dict[str, Any]) -> dict[str, Any]:
@@ -171,38 +85,7 @@ def _policy_kwargs(config: dict[str, Any]) -> dict[str, Any]:
     return kwargs
 
 
-def versions() -> dict[str, str]:
-    """Versions of Python and the packages a run depends on."""
-    out = {"python": platform.python_version()}
-    for pkg in ("simgap", "stable_baselines3", "torch", "gymnasium", "mujoco", "numpy"):
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = "not installed"
-    return out
-
-
-def _env_config(env_id: str, env_kwargs: dict[str, Any]) -> Any:
-    """The env's own config (``env.unwrapped.config``) as JSON-able data, or ``None``."""
-    env = gym.make(env_id, **env_kwargs)
-    try:
-        config = getattr(env.unwrapped, "config", None)
-        if dataclasses.is_dataclass(config) and not isinstance(config, type):
-            return json.loads(json.dumps(dataclasses.asdict(config), default=repr))
-        return None
-    finally:
-        env.close()
-
-
 # ---------------------------------------------------------------- files
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
 
 
 def _save_model(model: BaseAlgorithm, path: Path) -> None:
@@ -229,6 +112,7 @@ def save_checkpoint(model: BaseAlgorithm, folder: Path, replay_buffer: bool) -> 
 
     Returns:
         The model checkpoint's path.
+
     """
     folder.mkdir(parents=True, exist_ok=True)
     n = model.num_timesteps
@@ -248,6 +132,26 @@ class AtomicCheckpointCallback(CheckpointCallback):
     def _on_step(self) -> bool:
         if self.n_calls % self.save_freq == 0:
             save_checkpoint(self.model, Path(self.save_path), self.save_replay_buffer)
+        return True
+
+
+class EpisodeStatsCallback(BaseCallback):
+    """Log finished episodes under CleanRL's tag names, averaged over each log interval.
+
+    ``charts/episodic_return``, ``charts/episodic_length`` (from SB3's ``Monitor``) and
+    ``charts/success_rate`` (from ``info["is_success"]``, where the env reports it), next to
+    SB3's own ``rollout/``, ``train/`` and ``time/`` tags.
+    """
+
+    def _on_step(self) -> bool:
+        for info in self.locals.get("infos", ()):
+            episode = info.get("episode")
+            if episode is None:
+                continue
+            self.logger.record_mean("charts/episodic_return", float(episode["r"]))
+            self.logger.record_mean("charts/episodic_length", float(episode["l"]))
+            if "is_success" in info:
+                self.logger.record_mean("charts/success_rate", float(info["is_success"]))
         return True
 
 
@@ -293,6 +197,7 @@ def train(args: TrainArgs) -> Path:
 
     Returns:
         ``args.out / "model.zip"``.
+
     """
     # --- what to run: algo, run directory, config (saved config.json wins on resume)
     if args.algo not in ALGOS:
@@ -303,33 +208,32 @@ def train(args: TrainArgs) -> Path:
     config_file = out / "config.json"
     checkpoint = latest_checkpoint(out)
     if args.resume:
-        if checkpoint is None or not config_file.is_file():
-            raise ValueError(f"--resume: no checkpoint and config.json in {out}")
-        saved = _read_json(config_file)
-        if (saved["algo"], saved["env_id"]) != (args.algo, args.env_id):
-            raise ValueError(
-                f"--resume: {out} holds {saved['algo']} on {saved['env_id']}, "
-                f"not {args.algo} on {args.env_id}"
-            )
-        config, env_kwargs = saved["config"], saved["env_kwargs"]
-        args = dataclasses.replace(args, env_kwargs=env_kwargs)
+        saved = runs.check_resume(out, checkpoint, args)
+        config, done = saved["config"], int(CHECKPOINT_RE.match(checkpoint.name).group(1))
+        args = dataclasses.replace(args, env_kwargs=saved["env_kwargs"],
+                                   n_envs=args.n_envs or saved["n_envs"])
     else:
         if checkpoint is not None or config_file.exists() or (out / "model.zip").exists():
             raise ValueError(f"{out} already holds a run; pass --resume or choose another --out")
-        config = load_config(args.env_id, args.algo, args.config)
+        saved, config, done = {}, load_config(args.env_id, args.algo, args.config), 0
+    if done >= args.steps:
+        print(f"{out}: already trained {done} >= {args.steps} steps")
+        return out / "model.zip"
     n_envs = args.n_envs or int(config["n_envs"])
     if n_envs < 1:
         raise ValueError(f"n_envs must be >= 1, got {n_envs}")
     out.mkdir(parents=True, exist_ok=True)
 
     # --- seeding: a resumed run offsets the seed by the steps done, so its episodes are new
-    done = int(CHECKPOINT_RE.match(checkpoint.name).group(1)) if args.resume else 0
     seed = args.seed + done
     set_random_seed(seed)
     random.seed(seed)
+    if args.torch_threads:
+        torch.set_num_threads(args.torch_threads)
 
     # --- envs and model (fresh or loaded with its step count)
-    venv = _make_envs(args, config, n_envs, seed, vecnormalize_path(checkpoint) if args.resume else None)
+    stats = vecnormalize_path(checkpoint) if args.resume else None
+    venv = _make_envs(args, config, n_envs, seed, stats)
     algo_cls = ALGOS[args.algo]
     if args.resume:
         model = algo_cls.load(checkpoint, env=venv, device=args.device,
@@ -346,26 +250,19 @@ def train(args: TrainArgs) -> Path:
             raise ValueError(f"bad hyper-parameters for {args.algo}: {err}") from None
 
     # --- config.json next to the checkpoints (rewritten on resume with the new target)
-    record = {
-        "algo": args.algo, "env_id": args.env_id, "env_kwargs": args.env_kwargs,
-        "env_config": _env_config(args.env_id, args.env_kwargs), "seed": args.seed,
-        "steps": args.steps, "n_envs": n_envs, "device": args.device, "config": config,
-        "versions": versions(), "command": " ".join(sys.argv),
-    }
-    _atomic_write_text(config_file, json.dumps(record, indent=2, default=repr) + "\n")
+    runs.write_record(config_file, runs.run_record(args, n_envs, config, saved, done))
 
     # --- learn, checkpointing every checkpoint_freq env steps and when interrupted; a resumed
     # run keeps its step count and TensorBoard folder (reset_num_timesteps=False)
     remaining = args.steps - model.num_timesteps
-    if remaining <= 0:
-        print(f"{out}: already trained {model.num_timesteps} >= {args.steps} steps")
-        return out / "model.zip"
     save_freq = max(int(config["checkpoint_freq"]) // n_envs, 1)
-    callback = AtomicCheckpointCallback(save_freq, str(out / "checkpoints"), name_prefix="model",
-                                        save_replay_buffer=bool(config["save_replay_buffer"]))
+    checkpoints = AtomicCheckpointCallback(save_freq, str(out / "checkpoints"), name_prefix="model",
+                                           save_replay_buffer=bool(config["save_replay_buffer"]))
+    callback = [checkpoints, EpisodeStatsCallback()]
     try:
-        model.learn(total_timesteps=remaining, callback=callback, reset_num_timesteps=not args.resume,
-                    tb_log_name=args.algo.upper(), progress_bar=args.progress_bar)
+        model.learn(total_timesteps=remaining, callback=callback,
+                    reset_num_timesteps=not args.resume, tb_log_name=args.algo.upper(),
+                    progress_bar=args.progress_bar)
     except KeyboardInterrupt:
         path = save_checkpoint(model, out / "checkpoints", bool(config["save_replay_buffer"]))
         print(f"interrupted: saved {path}; continue with --resume", file=sys.stderr)
@@ -403,7 +300,7 @@ def _run_config(model_file: Path) -> dict[str, Any] | None:
     """The config.json of the run that ``model_file`` belongs to, if it can be found."""
     for folder in (model_file.parent, model_file.parent.parent):
         if (folder / "config.json").is_file():
-            return _read_json(folder / "config.json")
+            return runs.read_json(folder / "config.json")
     return None
 
 
@@ -425,6 +322,7 @@ class SB3Policy:
         Args:
             path: ``OUT/model.zip``, ``OUT/checkpoints/model_<N>_steps.zip`` or ``OUT``.
             device: torch device.
+
         """
         model_file = _find_model(Path(path))
         run = _run_config(model_file)
