@@ -45,6 +45,7 @@ class RecursiveModel:
         inverse_dynamics: ``Q(q, qd, qdd)`` by recursive Newton-Euler, (n,); equal to
             :class:`~simgap.models.lagrange.AnalyticModel`'s ``inverse_dynamics``.
         actuation: the (n, nu) matrix mapping actuator inputs to generalised forces.
+
     """
 
     forward_dynamics: ca.Function

@@ -24,8 +24,8 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from simgap.models.robot import Robot
 from simgap.models.rnea import build_recursive
+from simgap.models.robot import Robot
 
 Integrator = Literal["rk4", "collocation"]
 DynamicsModel = Literal["rnea", "lagrange"]
@@ -50,6 +50,11 @@ class OCPConfig:
         vel_scale: joint speed giving a unit residual, rad/s (m/s for slides).
         w_ctrl: weight of the normalised torque ``|a|^2``.
         w_terminal: weight multiplying the terminal residual.
+        gn_regularization: multiple of the identity added to the Gauss-Newton Hessian.
+        full_jacobian: differentiate the interval map through its full cse-reduced
+            Jacobian (casadi ``jac_penalty=0``; fastest for first derivatives) instead of
+            casadi's default directional derivatives (better for exact Hessians).
+
     """
 
     horizon: int = 20
@@ -62,6 +67,8 @@ class OCPConfig:
     vel_scale: float = 2.0
     w_ctrl: float = 0.05
     w_terminal: float = 10.0
+    gn_regularization: float = 1e-6
+    full_jacobian: bool = True
 
     def __post_init__(self) -> None:
         if self.horizon < 1:
@@ -94,6 +101,7 @@ class ReachOCP:
         step: ``Function(x, a) -> x_next`` over one interval (RK4 only; collocation
             uses it for initial guesses).
         lbw, ubw: default bounds on ``w`` (``x_0`` rows are set per solve).
+
     """
 
     def __init__(self, robot: Robot, config: OCPConfig | None = None) -> None:
@@ -109,8 +117,10 @@ class ReachOCP:
         fd = (build_recursive(chain).forward_dynamics if self.config.model == "rnea"
               else robot.analytic().forward_dynamics)
         self._ee = robot.analytic().ee_position
+        self.ee_position = self._ee  # Function(q) -> (3,), world, m
+        self._inverse_dynamics = robot.analytic().inverse_dynamics
         self._ode = self._make_ode(fd)
-        self.step = self._make_rk4(self.config.rk4_steps)
+        self.step = self._make_rk4(self.config.rk4_steps, self.config.full_jacobian)
         self._build()
 
     # ---- building blocks -------------------------------------------------------------
@@ -120,7 +130,7 @@ class ReachOCP:
         xdot = ca.vertcat(qd, fd(q, qd, ca.DM(self.effort) * a))
         return ca.Function("ode", [x, a], [xdot], ["x", "a"], ["xdot"], {"cse": True})
 
-    def _make_rk4(self, steps: int) -> ca.Function:
+    def _make_rk4(self, steps: int, full_jacobian: bool = True) -> ca.Function:
         x, a = ca.SX.sym("x", self.nx), ca.SX.sym("a", self.nu)
         h = self.config.interval / steps
         xk = x
@@ -130,7 +140,10 @@ class ReachOCP:
             k3 = self._ode(xk + h / 2 * k2, a)
             k4 = self._ode(xk + h * k3, a)
             xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return ca.Function("step", [x, a], [xk], ["x", "a"], ["x_next"], {"cse": True})
+        opts: dict = {"cse": True}
+        if full_jacobian:  # one cse-reduced Jacobian, cheaper than 18 forward sweeps
+            opts["jac_penalty"] = 0
+        return ca.Function("step", [x, a], [xk], ["x", "a"], ["x_next"], opts)
 
     def _make_collocation(self) -> ca.Function:
         """``Function(x, a, z) -> (defects, x_end)`` for Legendre collocation states ``z``."""
@@ -228,11 +241,21 @@ class ReachOCP:
         """The NLP dict ``{x, p, f, g}`` for ``casadi.nlpsol``."""
         return {"x": self.w, "p": self.p, "f": self.f, "g": self.g}
 
-    def gauss_newton_hessian(self) -> ca.Function:
-        """``hess_lag`` for nlpsol: ``lam_f J_r^T J_r`` (upper triangle), constraint curvature dropped."""
+    def gauss_newton_hessian(self, upper: bool = False) -> ca.Function:
+        """``hess_lag`` for nlpsol: ``lam_f J_r^T J_r``, constraint curvature dropped.
+
+        Args:
+            upper: return only the upper triangle (IPOPT and FATROP want it; sqpmethod
+                wants the full symmetric matrix).
+
+        """
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
         jac = ca.jacobian(self.residual, self.w)
-        hess = ca.triu(lam_f * ca.mtimes(jac.T, jac))
+        # A tiny Levenberg-Marquardt term keeps the QP strictly convex (q5, q6 do not
+        # move the gripper, so their positions have no cost of their own).
+        reg = ca.DM(ca.Sparsity.diag(self.n_w), self.config.gn_regularization)
+        hess = lam_f * (ca.mtimes(jac.T, jac) + reg)
+        hess = ca.triu(hess) if upper else hess
         return ca.Function("nlp_hess_l", [self.w, self.p, lam_f, lam_g], [hess],
                            ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
 
@@ -276,22 +299,26 @@ class ReachOCP:
         return refs.reshape(-1)
 
     def initial_guess(self, x0: np.ndarray) -> np.ndarray:
-        """A cold-start ``w``: zero actions, states from simulating them."""
+        """A cold-start ``w``: every state at ``q0`` at rest, actions holding it against gravity."""
+        x0 = np.asarray(x0, dtype=float)
+        q0 = x0[: self.n]
+        hold = np.asarray(self._inverse_dynamics(q0, np.zeros(self.n), np.zeros(self.n))).ravel()
+        a_hold = np.clip(hold / self.effort, -1.0, 1.0)
+        xs = np.r_[q0, np.zeros(self.n)]
         w = np.zeros(self.n_w)
-        xk = np.asarray(x0, dtype=float)
         for k in range(self.config.horizon + 1):
-            w[self.x_index(k)] = xk
+            w[self.x_index(k)] = x0 if k == 0 else xs
             if k < self.config.horizon:
+                w[self.u_index(k)] = a_hold
                 if self.nz:
                     s = self.u_index(k).stop
-                    w[s:s + self.nz] = np.tile(xk, self.config.collocation_degree)
-                xk = np.asarray(self.step(xk, np.zeros(self.nu))).ravel()
+                    w[s:s + self.nz] = np.tile(xs, self.config.collocation_degree)
         return w
 
     def shift(self, w: np.ndarray) -> np.ndarray:
         """Warm start for the next solve: drop stage 0, repeat the last action at the end."""
         w = np.asarray(w, dtype=float)
-        sl, nx, nu = self._stage_len, self.nx, self.nu
+        sl, nu = self._stage_len, self.nu
         out = np.empty_like(w)
         out[:-sl] = w[sl:]
         last_x = w[self.x_index(self.config.horizon)]

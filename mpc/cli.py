@@ -1,0 +1,86 @@
+"""``simgap mpc``: run the NMPC baseline on an env with the common evaluation loop."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from simgap.mpc.solvers import SOLVERS
+
+#: Last-step info keys that measure the final error, in order of preference (m).
+_ERROR_KEYS = ("dist", "mean_track_error", "track_error")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``mpc`` to the ``simgap`` parser."""
+    p = subparsers.add_parser("mpc", help="run the NMPC baseline", description=cmd_mpc.__doc__)
+    p.add_argument("--env", default="simgap/Arm6Reach-v0", help="env id")
+    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
+    p.add_argument("--solver", default="sqp", choices=SOLVERS)
+    p.add_argument("--horizon", type=int, default=20, help="shooting intervals N")
+    p.add_argument("--interval", type=float, default=None,
+                   help="OCP interval, s (default: 2 env steps)")
+    p.add_argument("--model", default="rnea", choices=("rnea", "lagrange"))
+    p.add_argument("--integrator", default="rk4", choices=("rk4", "collocation"))
+    p.add_argument("--out", default=None, help="folder for the per-episode CSV")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_mpc)
+
+
+def cmd_mpc(args: argparse.Namespace) -> int:
+    """Run the MPC for ``--episodes`` episodes; print success rate, final error, solve times."""
+    import gymnasium as gym
+
+    import simgap  # noqa: F401  (registers the envs)
+    from simgap.baselines.evaluate import run_episodes
+    from simgap.mpc.ocp import OCPConfig
+    from simgap.mpc.policy import MPCPolicy
+
+    if args.episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    probe = gym.make(args.env)
+    dt = probe.unwrapped.dt
+    probe.close()
+    config = OCPConfig(horizon=args.horizon, interval=args.interval or 2 * dt,
+                       model=args.model, integrator=args.integrator)
+    made: list[MPCPolicy] = []
+
+    def make(env: gym.Env) -> MPCPolicy:
+        made.append(MPCPolicy.from_env(env, args.solver, config))
+        return made[-1]
+
+    rows = run_episodes(args.env, make, args.episodes, args.seed, progress=not args.no_progress)
+    times = np.asarray(made[0].times_s) * 1e3
+    err_key = next((k for k in _ERROR_KEYS if k in rows[0]), None)
+    success = np.mean([r["success"] for r in rows])
+    print(f"{args.env}  solver={args.solver}  N={args.horizon}  interval={config.interval} s  "
+          f"model={args.model}  episodes={args.episodes}  seed={args.seed}")
+    print(f"success rate: {success:.1%}")
+    if err_key:
+        errs = np.array([r[err_key] for r in rows])
+        print(f"final {err_key}: mean {errs.mean():.4f} m, max {errs.max():.4f} m")
+    print(f"solve time: median {np.median(times):.2f} ms, p95 {np.percentile(times, 95):.2f} ms "
+          f"over {times.size} solves; failures {made[0].failures_total}")
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        stem = f"mpc_{args.env.split('/')[-1]}_{args.solver}_N{args.horizon}_s{args.seed}"
+        keys = sorted({k for r in rows for k in r}, key=lambda k: (k not in rows[0], k))
+        with open(out / f"{stem}.csv", "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=keys)
+            w.writeheader()
+            w.writerows(rows)
+        meta = {"command": "simgap " + " ".join(sys.argv[1:]), "env": args.env,
+                "solver": args.solver, "config": config.__dict__, "seed": args.seed,
+                "episodes": args.episodes, "success_rate": float(success),
+                "solve_ms_median": float(np.median(times)),
+                "solve_ms_p95": float(np.percentile(times, 95))}
+        (out / f"{stem}.json").write_text(json.dumps(meta, indent=2) + "\n")
+        print(f"wrote {out / (stem + '.csv')}")
+    return 0
