@@ -11,9 +11,10 @@ every measurement is interleaved with its reference, repeated, and reduced by me
    (``gym.make_vec(..., vectorization_mode="vector_entry_point")``) against a
    ``SyncVectorEnv`` of the same single env, at the same ``num_envs``.
 
-If :mod:`simgap.mpc.bench` exists, its ``run`` (or ``bench``) function is called too,
-with whichever of ``out`` (folder) and ``quick`` (bool) it accepts; what it returns goes
-into ``perf.json``. Results land in ``<out>/env_step.csv``, ``<out>/vector.csv`` and
+3. **MPC solve time** (:mod:`simgap.mpc.bench`): the fast NMPC against default ipopt on
+   the same closed-loop states.
+
+Results land in ``<out>/env_step.csv``, ``<out>/vector.csv`` and
 ``<out>/perf.json`` / ``<out>/perf.md`` (command, versions, machine, date).
 """
 
@@ -22,8 +23,6 @@ from __future__ import annotations
 import argparse
 import csv
 import datetime
-import importlib
-import inspect
 import json
 import os
 import platform
@@ -355,19 +354,11 @@ def run(args: argparse.Namespace) -> int:
             print(f"{r['env_id']:>22} {r['mode']:>7} x{r['num_envs']}: {r['steps_per_s']:9.0f}"
                   f" steps/s ({r['speedup']:.2f}x sync)")
     if "mpc" in args.only:
-        try:
-            mpc_bench = importlib.import_module("simgap.mpc.bench")
-        except ModuleNotFoundError as err:
-            if err.name != "simgap.mpc.bench":
-                raise
-            print("simgap.mpc.bench not found; MPC benchmark skipped")
-        else:
-            fn = getattr(mpc_bench, "run", None) or getattr(mpc_bench, "bench", None)
-            if not callable(fn):
-                raise ValueError("simgap.mpc.bench has no run() or bench() function")
-            accepted = inspect.signature(fn).parameters
-            kwargs = {k: v for k, v in (("out", out), ("quick", quick)) if k in accepted}
-            mpc_result = fn(**kwargs)
+        from simgap.mpc.bench import print_result, run_benchmark
+
+        mpc_result = run_benchmark(episodes=1 if quick else 2, out=out,
+                                   command="simgap perf " + " ".join(sys.argv[2:]))
+        print_result(mpc_result)
     info.update({"env_step": step_rows, "vector": vec_rows, "mpc": mpc_result})
     (out / "perf.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
     (out / "perf.md").write_text(_markdown(info, step_rows, vec_rows, mpc_result))

@@ -135,7 +135,9 @@ class SimgapEnv(gym.Env, gym.utils.EzPickle):
     Subclasses call :meth:`_setup` from ``__init__`` and implement ``reset``/``step`` with
     :meth:`_apply_action` and :meth:`_reset_state`. Attributes, as Gymnasium's
     ``MujocoEnv``: ``model``, ``data``, ``frame_skip``, ``dt`` (s), plus ``robot``,
-    ``plant``, ``config`` and ``obs_slices``.
+    ``plant``, ``config`` and ``obs_slices``. ``frame_skip`` counts physics steps per env
+    step: ``config.frame_skip`` times ``plant.substeps`` (more than 1 when an effect needs a
+    smaller timestep), so ``dt = config.frame_skip`` nominal timesteps either way.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -161,11 +163,14 @@ class SimgapEnv(gym.Env, gym.utils.EzPickle):
             effects = (effects,)
         self.robot = robot
         self.config = config
-        self.plant = Plant(robot, resolve(robot, tuple(effects), wind=wind, contact=contact))
+        self.plant = Plant(robot, resolve(robot, tuple(effects), wind=wind, contact=contact),
+                           scene=self._edit_scene)
         self.model: mujoco.MjModel = self.plant.model
         self.data: mujoco.MjData = self.plant.data
-        self.frame_skip: int = int(config.frame_skip)
-        self.dt: float = float(self.model.opt.timestep) * self.frame_skip
+        # Physics steps per env step: the config's, times the plant's substeps when an
+        # effect shrank the timestep (link_elasticity), so that dt stays the config's.
+        self.frame_skip: int = int(config.frame_skip) * self.plant.substeps
+        self.dt: float = float(robot.chain.timestep) * int(config.frame_skip)
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.dt))}
         self.render_mode = render_mode
         self.obs_slices = dict(obs_slices)
@@ -187,6 +192,9 @@ class SimgapEnv(gym.Env, gym.utils.EzPickle):
         )
         self._n_bad = 0
         self._renderer: Any = None
+
+    def _edit_scene(self, spec: mujoco.MjSpec) -> None:
+        """Add the task's own geometry to the plant's spec (default: none)."""
 
     def _check_action(self, action: Any) -> np.ndarray:
         """Validate ``action`` and return it clipped to [-1, 1] (a reused buffer).

@@ -8,7 +8,10 @@ import gymnasium as gym
 
 
 class EnvEntry(NamedTuple):
-    """One registered id: lazy string entry points and the time limit."""
+    """One registered id: lazy string entry points and the time limit.
+
+    ``vector_entry_point`` None: ``gym.make_vec`` builds a ``SyncVectorEnv``.
+    """
 
     id: str
     entry_point: str
@@ -22,6 +25,9 @@ ENV_SPECS: tuple[EnvEntry, ...] = (
              "simgap.envs.vector:make_reach_vec"),
     EnvEntry("simgap/Arm6Track-v0", "simgap.envs.arm6_track_v0:Arm6TrackEnv", 250,
              "simgap.envs.vector:make_track_vec"),
+    # No batched env: its wind acts on every physics substep, so ``gym.make_vec`` falls
+    # back to ``vectorization_mode="sync"`` (a SyncVectorEnv of single envs).
+    EnvEntry("simgap/CraneAssembly-v0", "simgap.envs.crane_assembly_v0:CraneAssemblyEnv", 750),
 )
 
 

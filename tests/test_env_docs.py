@@ -8,9 +8,10 @@ import pytest
 from simgap.cli import main
 from simgap.envs.arm6_reach_v0 import Arm6ReachEnv
 from simgap.envs.arm6_track_v0 import Arm6TrackEnv
+from simgap.envs.crane_assembly_v0 import CraneAssemblyEnv
 from simgap.envs.registration import ENV_SPECS
 
-ENVS = [Arm6ReachEnv, Arm6TrackEnv]
+ENVS = [Arm6ReachEnv, Arm6TrackEnv, CraneAssemblyEnv]
 SECTIONS = ["Description", "Action Space", "Observation Space", "Rewards", "Starting State",
             "Episode End", "Arguments", "Version History"]
 

@@ -15,6 +15,7 @@ from simgap.envs.arm6_reach_v0 import Arm6ReachEnv, ReachTask
 from simgap.envs.arm6_track_v0 import REWARD_TERMS as TRACK_TERMS
 from simgap.envs.arm6_track_v0 import Arm6TrackEnv, TrackTask, paper_joint_path
 from simgap.envs.base import frame_position
+from simgap.envs.crane_assembly_v0 import CraneAssemblyEnv
 from simgap.envs.registration import ENV_SPECS
 from simgap.models.effects.contact import Contact
 from simgap.models.effects.registry import EFFECTS
@@ -68,12 +69,14 @@ def test_make_after_import_simgap():
     for spec in ENV_SPECS:
         env = gym.make(spec.id)
         assert env.spec.max_episode_steps == spec.max_episode_steps
-        assert isinstance(env.unwrapped, Arm6ReachEnv | Arm6TrackEnv)
+        assert isinstance(env.unwrapped, Arm6ReachEnv | Arm6TrackEnv | CraneAssemblyEnv)
 
 
 def test_vector_entry_points_are_registered():
-    """Each id names a vector entry point in ``simgap.envs.vector``."""
+    """Each id with a batched env names a vector entry point in ``simgap.envs.vector``."""
     for spec in ENV_SPECS:
+        if spec.vector_entry_point is None:  # CraneAssembly: make_vec's sync default
+            continue
         assert gym.spec(spec.id).vector_entry_point.startswith("simgap.envs.vector:")
 
 
@@ -401,7 +404,7 @@ def test_track_bad_path_raises():
         gym.make("simgap/Arm6Track-v0", path="circle")
 
 
-@pytest.mark.parametrize("name", sorted(EFFECTS))
+@pytest.mark.parametrize("name", sorted(set(EFFECTS) - {"link_elasticity"}))  # crane only
 def test_every_registered_effect_builds_and_stays_finite(name):
     """Each effect name of the registry builds a plant that steps with finite observations."""
     env = gym.make("simgap/Arm6Reach-v0", effects=(name,))

@@ -1,8 +1,10 @@
 """The effect interface shared by envs (plants), the recorder and the diagnosis.
 
 An :class:`Effect` is a frozen dataclass (SI parameters, a ``location``) that turns the
-nominal model into a plant in up to two ways:
+nominal model into a plant in up to three ways:
 
+* :meth:`Effect.plant_robot` replaces the robot the plant is built from (``link_elasticity``:
+  the crane's last link as a flexible beam); the controlled joints keep their names.
 * :meth:`Effect.edit_spec` edits the ``MjSpec`` before compiling (payload mass, joint
   friction, an extra backlash or elastic joint): zero cost per step.
 * :meth:`Effect.runtime` returns an :class:`EffectRuntime` for what must happen every
@@ -59,6 +61,16 @@ class Effect:
             v = getattr(self, f.name)
             if isinstance(v, float | int) and not np.isfinite(v):
                 raise ValueError(f"{self.name}: parameter {f.name} must be finite, got {v}")
+
+    def plant_robot(self, robot: Robot) -> Robot:
+        """The robot the plant is built from (default: ``robot`` itself).
+
+        An effect that changes the model's structure beyond what editing the spec can do
+        cleanly (``link_elasticity``: the last link becomes a many-segment beam) returns a
+        new robot here. It must keep the controlled joints' names and the ``ee`` body.
+        :class:`~simgap.models.effects.Plant` applies it before :meth:`edit_spec`.
+        """
+        return robot
 
     def edit_spec(self, spec: mujoco.MjSpec, robot: Robot) -> None:
         """Edit the model before it is compiled (default: nothing)."""

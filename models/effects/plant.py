@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import mujoco
 import numpy as np
@@ -17,24 +17,46 @@ class Plant:
     Args:
         robot: the nominal robot.
         effects: effect objects (see :func:`simgap.models.effects.make_effect`).
+        scene: adds task geometry (work surfaces, a carried object) to the spec before
+            the effects edit it; it is part of the env, not an effect.
 
     Attributes:
         model, data: the compiled MuJoCo model and its data.
+        plant_robot: the robot the model is built from: ``robot`` unless an effect's
+            :meth:`~simgap.models.effects.base.Effect.plant_robot` replaced it.
+        substeps: physics steps per timestep of the nominal model (1 unless an effect
+            needs a smaller timestep: step ``n * substeps`` to advance ``n`` nominal steps).
         qpos_idx, qvel_idx: addresses of the controlled joints (actuator order) in
             ``qpos``/``qvel``; MuJoCo's own order can differ (arm6 stores ``q3`` before ``q2``).
 
     """
 
-    def __init__(self, robot: Robot, effects: Sequence[Effect] = ()) -> None:
+    def __init__(
+        self,
+        robot: Robot,
+        effects: Sequence[Effect] = (),
+        scene: Callable[[mujoco.MjSpec], None] | None = None,
+    ) -> None:
         self.robot = robot
         self.effects = tuple(effects)
-        spec = robot.spec()
         for e in self.effects:
             e.validate(robot)
-            e.edit_spec(spec, robot)
+        built = robot
+        for e in self.effects:
+            built = e.plant_robot(built)
+        if built is not robot:  # locations must also exist in the replaced model
+            for e in self.effects:
+                e.validate(built)
+        self.plant_robot = built
+        spec = built.spec()
+        if scene is not None:
+            scene(spec)
+        for e in self.effects:
+            e.edit_spec(spec, built)
         self.spec = spec
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
+        self.substeps = max(1, round(robot.chain.timestep / self.model.opt.timestep))
         ids = [self.model.joint(n).id for n in robot.joint_names]
         self.qpos_idx = np.asarray(self.model.jnt_qposadr[ids])
         self.qvel_idx = np.asarray(self.model.jnt_dofadr[ids])
@@ -46,7 +68,7 @@ class Plant:
         self._follow_qpos = np.asarray(self.model.jnt_qposadr[[j for _, j in links]], dtype=int)
         self._follow_qvel = np.asarray(self.model.jnt_dofadr[[j for _, j in links]], dtype=int)
         self.runtimes: tuple[EffectRuntime, ...] = tuple(
-            rt for e in self.effects if (rt := e.runtime(self.model, robot)) is not None
+            rt for e in self.effects if (rt := e.runtime(self.model, built)) is not None
         )
         self._substep_hooks = tuple(
             rt for rt in self.runtimes
