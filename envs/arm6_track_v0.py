@@ -19,6 +19,7 @@ from simgap.envs.base import (
     sq_norm,
     vel_cost,
 )
+from simgap.models.arm6 import paper
 from simgap.models.effects.base import Effect
 from simgap.models.registry import load_robot
 from simgap.models.robot import Robot
@@ -26,16 +27,6 @@ from simgap.models.robot import Robot
 #: Order of the reward terms; the reward is their sum in this order.
 REWARD_TERMS = ("reward_track", "reward_ctrl", "reward_vel")
 
-#: Seed 001's closed-form series ``q_i(t) = a cos(w1 t) + b cos(w2 t) + c sin(w1 t) + d sin(w2 t)``,
-#: one row ``(a, w1, b, w2, c, d)`` per joint q1..q6 (w in rad/s, t in s).
-PAPER_SERIES = np.array([
-    [-0.151594, 0.6971, 0.118335, 1.1278, 0.118849, 0.0117864],
-    [-0.191824, 0.6664, 0.14823, 1.1331, 0.175084, 0.0104015],
-    [-0.286225, 0.0831, 0.215533, 1.0636, 2.29318, 0.0294979],
-    [-0.163246, 0.1301, 0.113956, 1.1341, 1.40722, -0.0162264],
-    [-0.100686, 0.0961, 0.0700462, 1.141, 1.32824, -0.0194242],
-    [-0.252572, 0.1992, 0.0145165, 1.8115, 1.32734, 0.108237],
-])
 #: The slide q3 of the series is read in the paper's centimetres and offset by this, m.
 PAPER_Q3_OFFSET = 0.10
 PATHS = ("lissajous", "paper")
@@ -109,9 +100,7 @@ def paper_joint_path(
     centimetres (the paper's length unit) and offset by :data:`PAPER_Q3_OFFSET`, and every
     joint is clipped to ``[low, high]``.
     """
-    a, w1, b, w2, c, d = PAPER_SERIES.T
-    ts = time_scale * np.asarray(t, dtype=float)[..., None]
-    q = a * np.cos(w1 * ts) + b * np.cos(w2 * ts) + c * np.sin(w1 * ts) + d * np.sin(w2 * ts)
+    q = paper.series_solution(time_scale * np.asarray(t, dtype=float))
     q[..., 2] = PAPER_Q3_OFFSET + 0.01 * q[..., 2]
     return np.clip(q, low, high)
 

@@ -28,8 +28,8 @@ _SERIES = np.array([
 
 
 def series_solution(t: np.ndarray) -> np.ndarray:
-    """The paper's "method of transformations" solution ``q1(t) .. q6(t)``, shape (T, 6)."""
-    t = np.asarray(t, float)[:, None]
+    """The paper's "method of transformations" series ``q1(t) .. q6(t)``: ``(...) -> (..., 6)``."""
+    t = np.asarray(t, float)[..., None]
     a, w1, b, w2, c, d = (_SERIES[:, k] for k in range(6))
     return a * np.cos(w1 * t) + b * np.cos(w2 * t) + c * np.sin(w1 * t) + d * np.sin(w2 * t)
 
