@@ -153,12 +153,16 @@ def crane_chain(p: CraneParams) -> Chain:
         Joint(n, getattr(p, f"{n}_range"), getattr(p, f"{n}_effort"),
               damping=getattr(p, f"{n}_damping")) for n in CONTROLLED
     )
+    # The k-PCD models keep RK4: their stiff fictitious joints at the 2 ms step need its
+    # accuracy (implicitfast left a 2.5 mm floor in the PCD identification); the beam's
+    # tiny substep and stiffness-proportional damping suit implicitfast.
+    integrator = "implicitfast" if p.flexible_segments else "RK4"
     return Chain((turret, boom, *link), controlled + tuple(elastic),
-                 gravity=(0.0, 0.0, -p.gravity), timestep=timestep)
+                 gravity=(0.0, 0.0, -p.gravity), timestep=timestep, integrator=integrator)
 
 
 class CraneRobot(Robot):
-    """The crane, integrated with MuJoCo's ``implicitfast`` like every chain.
+    """The crane: k-PCD models integrate with RK4, the beam model with ``implicitfast``.
 
     The beam model's (``flexible_segments > 0``) stiff hinges need the small substep of
     :func:`beam_substeps`; its stiffness-proportional damping is integrated implicitly.
