@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "simgap.models.cli",
     "simgap.perf",
     "simgap.demo",
+    "simgap.sim2real.cli",
 )
 
 

@@ -1,0 +1,78 @@
+"""``simgap record``, ``simgap diagnose`` and ``simgap sim2real-check``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the sim-to-real subcommands."""
+    p = subparsers.add_parser("record", help="record a plant run (nominal robot + effects)")
+    p.add_argument("--robot", required=True, help="a load_robot name (arm6, crane)")
+    p.add_argument("--effect", action="append", default=[],
+                   help="effect SPEC name[:location][:k=v,...]; repeat for several; 'none': none")
+    p.add_argument("--out", required=True, help="output .npz")
+    p.add_argument("--seconds", type=float, default=20.0, help="duration, s")
+    p.add_argument("--rate", type=float, default=None, help="sample rate, Hz (default physics)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--noise-q", type=float, default=0.0, help="encoder noise std, rad or m")
+    p.add_argument("--noise-qd", type=float, default=0.0, help="velocity noise std, rad/s or m/s")
+    p.set_defaults(func=_record)
+
+    d = subparsers.add_parser("diagnose", help="diagnose the sim-to-real gap of a recorded run")
+    d.add_argument("file", help="a CONTRACTS section 4 .npz")
+    d.add_argument("--json", default=None, help="write the result JSON here")
+    d.add_argument("--report", default=None, help="write a Markdown/HTML report with plots here")
+    d.set_defaults(func=_diagnose)
+
+    c = subparsers.add_parser("sim2real-check", help="blinded benchmark of the diagnosis")
+    c.add_argument("--cases", type=int, default=20)
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--seconds", type=float, default=20.0)
+    c.add_argument("--out", default="results/sim2real", help="output folder (check.csv)")
+    c.set_defaults(func=_check)
+
+
+def _record(args: argparse.Namespace) -> int:
+    from simgap.models import load_robot
+    from simgap.sim2real.dataset import save
+    from simgap.sim2real.recorder import record
+
+    robot = load_robot(args.robot)
+    effects = tuple(e for e in args.effect if e != "none")
+    ds = record(robot, effects, seconds=args.seconds, rate=args.rate, seed=args.seed,
+                noise_q=args.noise_q, noise_qd=args.noise_qd)
+    path = save(ds, args.out)
+    print(f"wrote {path} ({ds.n_samples} samples at {1 / ds.dt:g} Hz, "
+          f"effects {ds.meta['effects']})")
+    return 0
+
+
+def _diagnose(args: argparse.Namespace) -> int:
+    from simgap.sim2real.dataset import load, write_text_atomic
+    from simgap.sim2real.diagnose import diagnose
+
+    ds = load(args.file)
+    out = diagnose(ds)
+    text = json.dumps(out, indent=2, sort_keys=False)
+    if args.json:
+        write_text_atomic(args.json, text + "\n")
+    if args.report:
+        from simgap.sim2real.report import write_report
+
+        write_report(ds, out, Path(args.report))
+    print(f"{out['effect']} at {out['location']} {out['parameters']}: held-out gap "
+          f"{out['gap_before']:.3g} -> {out['gap_after']:.3g} (shrink {out['shrink']:.0%})")
+    return 0
+
+
+def _check(args: argparse.Namespace) -> int:
+    from simgap.sim2real.check import run_check
+
+    if args.cases < 1:
+        raise ValueError(f"--cases must be >= 1, got {args.cases}")
+    summary = run_check(args.cases, args.seed, Path(args.out), seconds=args.seconds)
+    print(summary)
+    return 0

@@ -1,0 +1,140 @@
+"""The diagnosis report: Markdown and HTML with plots (residuals, spectra, predictions)."""
+
+from __future__ import annotations
+
+import html
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from simgap.sim2real.dataset import Dataset, write_text_atomic
+from simgap.sim2real.diagnose import nominal_robot
+from simgap.sim2real.dynamics import NominalModel
+from simgap.sim2real.rollout import HORIZON, Hypothesis, rollout_errors, window_starts
+from simgap.sim2real.signals import prepare
+
+
+def _hypothesis(ds: Dataset, result: dict[str, Any]) -> Hypothesis:
+    """The identified model of ``result`` as a replayable hypothesis."""
+    from simgap.models.effects.spec import parse_spec
+
+    eff = result["effect"]
+    if eff == "none":
+        return Hypothesis()
+    robot = nominal_robot(ds.robot)
+    names = robot.joint_names
+    params = result["parameters"]
+    loc = result["location"]
+    if eff == "actuator_delay":
+        shift = np.zeros(len(names), int)
+        cols = range(len(names)) if loc == "all" else [names.index(loc)]
+        shift[list(cols)] = int(round(params["delay"] / ds.dt))
+        return Hypothesis(shift=shift)
+    if eff == "sensor_bias":
+        bias = np.zeros(len(names))
+        bias[names.index(loc)] = params["bias"]
+        return Hypothesis(bias=bias)
+    spec = f"{eff}:{loc}:" + ",".join(f"{k}={v!r}" for k, v in params.items())
+    return Hypothesis((parse_spec(spec, robot),))
+
+
+def write_report(ds: Dataset, result: dict[str, Any], folder: Path) -> Path:
+    """Write ``report.md``, ``report.html`` and PNG plots to ``folder``; returns the Markdown."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import scipy.signal
+
+    folder.mkdir(parents=True, exist_ok=True)
+    robot = nominal_robot(ds.robot)
+    sig = prepare(ds, NominalModel(robot))
+    names = robot.joint_names
+    horizon = int(round(HORIZON / sig.dt))
+    starts = window_starts(sig, sig.test, horizon)
+    before = rollout_errors(sig, Hypothesis(), starts, horizon)
+    after = rollout_errors(sig, _hypothesis(ds, result), starts, horizon)
+    rb = np.sqrt(np.mean(before**2, axis=(0, 1)))
+    ra = np.sqrt(np.mean(after**2, axis=(0, 1)))
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    x = np.arange(len(names))
+    ax.bar(x - 0.2, rb, 0.4, label="nominal")
+    ax.bar(x + 0.2, ra, 0.4, label=f"with {result['effect']}")
+    ax.set_xticks(x, names)
+    ax.set_ylabel(f"held-out {HORIZON:g} s prediction RMS (rad / m)")
+    ax.set_yscale("log")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(folder / "residual_per_joint.png", dpi=110)
+    plt.close(fig)
+
+    f, psd = scipy.signal.welch(sig.e, fs=1.0 / sig.dt, nperseg=min(1024, sig.e.shape[0]), axis=0)
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for j, n in enumerate(names):
+        ax.loglog(f[1:], np.sqrt(psd[1:, j]) / sig.scale[j], label=n)
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("residual ASD / torque limit (1/sqrt(Hz))")
+    ax.legend(ncol=3, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(folder / "residual_spectrum.png", dpi=110)
+    plt.close(fig)
+
+    w = int(np.argmax(np.abs(before).max(axis=(1, 2)))) if len(starts) else 0
+    fig, axes = plt.subplots(len(names), 1, figsize=(7, 1.6 * len(names)), sharex=True)
+    tt = np.arange(1, horizon + 1) * sig.dt
+    for j, (ax, n) in enumerate(zip(np.atleast_1d(axes), names, strict=True)):
+        meas = sig.qf[starts[w] + 1: starts[w] + 1 + horizon, j] if len(starts) else tt * 0
+        ax.plot(tt, meas, "k", label="measured")
+        ax.plot(tt, meas + before[w, :, j], "--", label="nominal")
+        ax.plot(tt, meas + after[w, :, j], ":", label="identified")
+        ax.set_ylabel(n)
+    np.atleast_1d(axes)[0].legend(fontsize=8, ncol=3)
+    np.atleast_1d(axes)[-1].set_xlabel("time in window (s)")
+    fig.tight_layout()
+    fig.savefig(folder / "prediction.png", dpi=110)
+    plt.close(fig)
+
+    rows = "\n".join(f"| {n} | {rb[j]:.3g} | {ra[j]:.3g} | "
+                     f"{result['where']['joints'][n]['share']:.2f} |" for j, n in enumerate(names))
+    rank = "\n".join(f"| {r['effect']} | {r['location']} | {r['score']:.3g} |"
+                     for r in result["ranking"][:10])
+    md = f"""# Sim-to-real gap diagnosis: {ds.robot}
+
+Run: {ds.n_samples} samples at {1 / ds.dt:g} Hz ({ds.n_samples * ds.dt:.1f} s).
+
+**Best explanation: `{result['effect']}` at `{result['location']}`**, parameters
+`{json.dumps(result['parameters'])}` (identifiable: `{json.dumps(result.get('identifiable', {}))}`).
+
+Held-out gap {result['gap_before']:.4g} -> {result['gap_after']:.4g}
+(shrink {result['shrink']:.1%}). Metric: {result['gap_metric']}.
+
+{"Two-effect model: " + json.dumps(result['two_effect']) if 'two_effect' in result else ""}
+
+Notes: {"; ".join(result.get('notes', [])) or "none"}
+
+## Where (per joint)
+| joint | nominal RMS | identified RMS | residual share |
+| --- | --- | --- | --- |
+{rows}
+
+![residual per joint](residual_per_joint.png)
+
+![residual spectrum](residual_spectrum.png)
+
+![prediction](prediction.png)
+
+## Ranking (score: held-out gap ratio x complexity penalty, or residual ratio)
+| effect | location | score |
+| --- | --- | --- |
+{rank}
+"""
+    path = write_text_atomic(folder / "report.md", md)
+    body = "".join(
+        f"<p>{html.escape(line)}</p>" if not line.startswith("![")
+        else f'<img src="{line[line.index("(") + 1:-1]}">' for line in md.splitlines() if line
+    )
+    write_text_atomic(folder / "report.html", f"<html><body>{body}</body></html>\n")
+    return path

@@ -1,0 +1,61 @@
+"""``simgap diagnose`` end to end and the ``where`` breakdown."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import simgap
+from simgap.cli import main
+from simgap.sim2real.dataset import save
+from simgap.sim2real.diagnose import diagnose
+from simgap.sim2real.recorder import record
+
+#: Closed loop with encoder noise, as the independent test data.
+NOISE = {"noise_q": 1e-4, "noise_qd": 1e-3}
+SECONDS = 8.0
+
+
+@pytest.fixture(scope="module")
+def arm6() -> simgap.models.Robot:
+    return simgap.load_robot("arm6")
+
+
+def test_where_puts_the_gap_on_the_planted_joint(arm6) -> None:
+    """The per-joint breakdown gives the friction joint the largest share of the residual."""
+    ds = record(arm6, ("joint_friction:q4:coulomb=8,viscous=4",), seconds=SECONDS, seed=2,
+                **NOISE)
+    where = diagnose(ds, two_effects=False)["where"]
+    assert where["largest_share"] == "q4"
+    q4 = where["joints"]["q4"]
+    assert q4["share"] > 0.5 and set(q4) >= {"speed", "acceleration", "gravity_load",
+                                                "frequency_band", "reversal"}
+
+
+def test_cli_diagnose_writes_json_and_report(tmp_path: Path, arm6) -> None:
+    """``simgap diagnose --json --report`` writes the section 6 keys and the report files."""
+    ds = record(arm6, ("payload:ee:mass=3",), seconds=SECONDS, seed=1, **NOISE)
+    path = save(ds, tmp_path / "run.npz")
+    before = path.read_bytes()
+    js, rep = tmp_path / "out.json", tmp_path / "rep"
+    assert main(["diagnose", str(path), "--json", str(js), "--report", str(rep)]) == 0
+    out = json.loads(js.read_text())
+    assert {"robot", "effect", "location", "parameters", "gap_before", "gap_after", "shrink",
+            "gap_metric", "ranking", "where"} <= set(out)
+    assert out["effect"] == "payload" and (rep / "report.md").exists()
+    assert (rep / "residual_per_joint.png").stat().st_size > 0
+    assert path.read_bytes() == before  # input untouched
+
+
+def test_cli_diagnose_rejects_short_runs_and_unknown_robots(tmp_path: Path, arm6) -> None:
+    """Too short a run or an unknown robot exits 2 with one message."""
+    ds = record(arm6, (), seconds=1.0, seed=0)
+    save(ds, tmp_path / "short.npz")
+    assert main(["diagnose", str(tmp_path / "short.npz")]) == 2
+    z = dict(np.load(tmp_path / "short.npz"))
+    z["robot"] = np.array("r2d2")
+    np.savez(tmp_path / "r2d2.npz", **z)
+    assert main(["diagnose", str(tmp_path / "r2d2.npz")]) == 2

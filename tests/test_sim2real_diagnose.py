@@ -1,0 +1,54 @@
+"""Plant an effect, diagnose the recorded run told nothing else, assert the effect comes back."""
+
+from __future__ import annotations
+
+import pytest
+
+import simgap
+from simgap.sim2real.diagnose import diagnose
+from simgap.sim2real.recorder import record
+
+#: Closed loop with encoder noise, as the independent test data.
+NOISE = {"noise_q": 1e-4, "noise_qd": 1e-3}
+SECONDS = 8.0
+
+
+@pytest.fixture(scope="module")
+def arm6() -> simgap.models.Robot:
+    return simgap.load_robot("arm6")
+
+
+@pytest.mark.parametrize(
+    ("spec", "location", "params", "rtol"),
+    [
+        ("joint_friction:q2:coulomb=20,viscous=10", "q2", {"coulomb": 20, "viscous": 10}, 0.15),
+        ("payload:ee:mass=2", "ee", {"mass": 2.0}, 0.05),
+        ("actuator_delay:q4:delay=0.01", "q4", {"delay": 0.01}, 0.21),
+        ("sensor_bias:q2:bias=0.01", "q2", {"bias": 0.01}, 0.15),
+    ],
+)
+def test_planted_effect_is_named_located_and_identified(arm6, spec, location, params,
+                                                        rtol) -> None:
+    """The diagnosis names the planted effect, its location and its parameters."""
+    ds = record(arm6, (spec,), seconds=SECONDS, seed=5, **NOISE)
+    out = diagnose(ds, two_effects=False)
+    assert out["effect"] == spec.split(":")[0]
+    assert out["location"] == location
+    for key, value in params.items():
+        assert out["parameters"][key] == pytest.approx(value, rel=rtol)
+    assert out["shrink"] > 0.5 and out["gap_after"] < out["gap_before"]
+
+
+def test_clean_run_is_diagnosed_none(arm6) -> None:
+    """A run of the nominal model (with noise) gets ``none`` and no shrink."""
+    ds = record(arm6, (), seconds=SECONDS, seed=6, **NOISE)
+    out = diagnose(ds, two_effects=False)
+    assert out["effect"] == "none" and out["shrink"] == 0.0
+
+
+@pytest.mark.slow
+def test_rattling_backlash_is_named_and_located(arm6) -> None:
+    """Backlash that lets the motor side rattle in its play is named at the right joint."""
+    ds = record(arm6, ("backlash:q1:width=0.01",), seconds=SECONDS, seed=1, **NOISE)
+    out = diagnose(ds, two_effects=False)
+    assert (out["effect"], out["location"]) == ("backlash", "q1")
