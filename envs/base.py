@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from simgap.models.chain import Chain, move_matrix
+from simgap.models.chain import frame_position  # noqa: F401  (re-exported for the task modules)
 from simgap.models.effects import Plant
 from simgap.models.effects.base import Effect, EffectRuntime
 from simgap.models.effects.registry import resolve
@@ -65,50 +65,6 @@ def shrink_ranges(low: np.ndarray, high: np.ndarray, scale: float) -> tuple[np.n
     """Joint ranges scaled by ``scale`` about their midpoints (``scale=1`` keeps them)."""
     mid, half = 0.5 * (low + high), 0.5 * scale * (high - low)
     return mid - half, mid + half
-
-
-def frame_position(chain: Chain, q: np.ndarray, frame: str = "ee") -> np.ndarray:
-    """World position of ``frame``'s origin for coordinates ``q``: batched forward kinematics.
-
-    Args:
-        chain: the robot's frame tree (``robot.chain``).
-        q: joint coordinates, ``(..., n)`` in ``chain.joint_names`` order (rad or m).
-        frame: the frame whose origin is wanted.
-
-    Returns:
-        ``(..., 3)`` positions, m. Equals MuJoCo's ``xpos`` of the body named ``frame``.
-
-    """
-    q = np.asarray(q, dtype=float)
-    index = {n: k for k, n in enumerate(chain.joint_names)}
-    path = []
-    name = frame
-    while name != "world":
-        f = chain.frame(name)
-        path.append(f)
-        name = f.parent
-    a = np.broadcast_to(np.eye(4), q.shape[:-1] + (4, 4))
-    for f in reversed(path):
-        for mv in f.moves:
-            a = a @ (_moves_matrix(mv, q[..., index[mv.value]]) if mv.is_joint
-                     else move_matrix(mv, float(mv.value)))
-    return a[..., :3, 3].copy()
-
-
-def _moves_matrix(move: Any, value: np.ndarray) -> np.ndarray:
-    """Batched 4x4 matrices of one joint move for values ``(...,)``."""
-    m = np.broadcast_to(np.eye(4), value.shape + (4, 4)).copy()
-    axis = "xyz".index(move.kind[1])
-    if move.kind[0] == "t":
-        m[..., axis, 3] = value
-        return m
-    i, j = [(1, 2), (2, 0), (0, 1)][axis]
-    c, s = np.cos(value), np.sin(value)
-    m[..., i, i] = c
-    m[..., j, j] = c
-    m[..., i, j] = -s
-    m[..., j, i] = s
-    return m
 
 
 def sq_norm(x: np.ndarray) -> np.ndarray:

@@ -193,23 +193,62 @@ class Chain:
 
 
 def move_matrix(move: Move, value: Any, lib: Any = np) -> Any:
-    """The 4x4 homogeneous matrix of one move, in numpy or CasADi (``lib=casadi``)."""
-    if lib is np:
-        c, s = np.cos(value), np.sin(value)
-        m = np.eye(4)
-    else:
-        c, s = lib.cos(value), lib.sin(value)
-        m = lib.SX.eye(4)
+    """The 4x4 matrix of one move, in numpy or in CasADi (``lib=casadi``).
+
+    In numpy, ``value`` of any shape ``(...)`` gives ``(..., 4, 4)``; in CasADi, an SX scalar.
+    """
     k, ax = move.kind[0], _AXES[move.kind[1]]
+    if lib is np:
+        value = np.asarray(value, dtype=float)
+        m = np.broadcast_to(np.eye(4), value.shape + (4, 4)).copy()
+        c, s = (np.cos(value), np.sin(value)) if k == "r" else (None, None)
+        if k == "t":
+            m[..., ax, 3] = value
+            return m
+        i, j = [(1, 2), (2, 0), (0, 1)][ax]
+        m[..., i, i] = c
+        m[..., j, j] = c
+        m[..., i, j] = -s
+        m[..., j, i] = s
+        return m
+    m = lib.SX.eye(4)
     if k == "t":
         m[ax, 3] = value
         return m
     i, j = [(1, 2), (2, 0), (0, 1)][ax]
+    c, s = lib.cos(value), lib.sin(value)
     m[i, i] = c
     m[j, j] = c
     m[i, j] = -s
     m[j, i] = s
     return m
+
+
+def frame_position(chain: Chain, q: np.ndarray, frame: str = "ee") -> np.ndarray:
+    """World position of ``frame``'s origin: batched numpy forward kinematics.
+
+    Args:
+        chain: the robot's frame tree (``robot.chain``).
+        q: joint coordinates, ``(..., n)`` in ``chain.joint_names`` order (rad or m).
+        frame: the frame whose origin is wanted.
+
+    Returns:
+        ``(..., 3)`` positions, m. Equals MuJoCo's ``xpos`` of the body named ``frame``.
+
+    """
+    q = np.asarray(q, dtype=float)
+    index = {n: k for k, n in enumerate(chain.joint_names)}
+    path = []
+    name = frame
+    while name != "world":
+        f = chain.frame(name)
+        path.append(f)
+        name = f.parent
+    a = np.broadcast_to(np.eye(4), q.shape[:-1] + (4, 4))
+    for f in reversed(path):
+        for mv in f.moves:
+            a = a @ move_matrix(mv, q[..., index[mv.value]] if mv.is_joint else float(mv.value))
+    return a[..., :3, 3].copy()
 
 
 def frame_transforms(chain: Chain, q: Any, lib: Any = np) -> dict[str, Any]:
