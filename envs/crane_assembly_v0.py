@@ -14,12 +14,7 @@ import numpy as np
 from simgap.envs.base import SimgapEnv, ctrl_cost, frame_position, make_config, sq_norm
 from simgap.models.effects.base import Effect
 from simgap.models.effects.wind import Wind
-from simgap.models.mjcf import (
-    ROBOT_CONAFFINITY,
-    ROBOT_CONTYPE,
-    SURFACE_CONAFFINITY,
-    SURFACE_CONTYPE,
-)
+from simgap.models.mjcf import ROBOT_CONAFFINITY, ROBOT_CONTYPE, add_surface
 from simgap.models.registry import load_robot
 from simgap.models.robot import Robot
 
@@ -383,10 +378,10 @@ class CraneAssemblyEnv(SimgapEnv):
         hx, hy = cfg.wall_half_size
         structure = spec.worldbody.add_body(
             name="structure", pos=face + normal * WALL_THICKNESS / 2, quat=quat)
-        structure.add_geom(
-            name="wall", type=mujoco.mjtGeom.mjGEOM_BOX, size=[hx, hy, WALL_THICKNESS / 2],
-            contype=SURFACE_CONTYPE, conaffinity=SURFACE_CONAFFINITY,
-            friction=[0.6, 0.005, 0.0001], rgba=[0.7, 0.68, 0.62, 1.0],
+        add_surface(
+            structure, spec, name="wall", type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[hx, hy, WALL_THICKNESS / 2], friction=[0.6, 0.005, 0.0001],
+            rgba=[0.7, 0.68, 0.62, 1.0],
         )
         # Only the element touches the wall: the boom's geoms (the tip capsule's cap sticks
         # out of the element's face; the drag outline) are excluded from it.

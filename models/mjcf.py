@@ -19,6 +19,16 @@ ROBOT_CONTYPE, ROBOT_CONAFFINITY = 1, 0
 SURFACE_CONTYPE, SURFACE_CONAFFINITY = 0, 1
 
 
+def add_surface(body: mujoco.MjsBody, spec: mujoco.MjSpec, **geom: object) -> mujoco.MjsGeom:
+    """Add a geom the robot can touch, and switch contact detection on.
+
+    The nominal model touches nothing, so it is built with contacts disabled (collision
+    detection was over half the cost of an arm6 step); every surface goes through here.
+    """
+    spec.option.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    return body.add_geom(contype=SURFACE_CONTYPE, conaffinity=SURFACE_CONAFFINITY, **geom)
+
+
 def _quat(rot: np.ndarray) -> np.ndarray:
     quat = np.zeros(4)
     mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rot).ravel())
@@ -72,6 +82,7 @@ def build_spec(chain: Chain, model_name: str) -> mujoco.MjSpec:
     spec.option.gravity = np.asarray(chain.gravity, float)
     spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{chain.integrator.upper()}")
     spec.compiler.degree = False
+    spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)  # see add_surface
     spec.visual.global_.offwidth = 640
     spec.visual.global_.offheight = 480
 

@@ -1,7 +1,9 @@
 <mujoco model="arm6">
   <compiler angle="radian"/>
 
-  <option integrator="implicitfast"/>
+  <option integrator="implicitfast">
+    <flag contact="disable"/>
+  </option>
 
   <worldbody>
     <geom name="floor" size="3 3 0.05" type="plane" contype="0" conaffinity="0" rgba="0.85 0.85 0.85 1"/>

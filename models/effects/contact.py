@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from simgap.models.effects.base import Effect, EffectRuntime, check_world
-from simgap.models.mjcf import SURFACE_CONAFFINITY, SURFACE_CONTYPE
+from simgap.models.mjcf import add_surface
 
 if TYPE_CHECKING:
     from simgap.models.robot import Robot
@@ -87,11 +87,10 @@ class Contact(Effect):
         """Add the work surface (if requested)."""
         if not self.surface:
             return
-        spec.worldbody.add_geom(
-            name="work_surface", type=mujoco.mjtGeom.mjGEOM_BOX,
+        add_surface(
+            spec.worldbody, spec, name="work_surface", type=mujoco.mjtGeom.mjGEOM_BOX,
             pos=[self.surface_x, self.surface_y, self.surface_z - 0.5 * SURFACE_THICKNESS],
             size=[self.surface_hx, self.surface_hy, 0.5 * SURFACE_THICKNESS],
-            contype=SURFACE_CONTYPE, conaffinity=SURFACE_CONAFFINITY,
             friction=[self.friction, 0.005, 0.0001], rgba=[0.55, 0.4, 0.3, 1],
         )
 
