@@ -1,9 +1,11 @@
 """``simgap sim2real-check``: the blinded benchmark of the diagnosis.
 
-Each case draws a hidden effect (type, location, magnitude), a pair of effects, or none,
-records a closed-loop run with encoder noise, and diagnoses the file told nothing else.
-Writes ``check.csv`` (one row per case) and ``check.md`` (confusion matrix, location
-accuracy, parameter errors, shrink).
+Each case draws a robot (arm6 or the rigid crane, whose boom can be hidden flexible), a
+hidden effect (type, location, magnitude), a pair of effects, or none, records a
+closed-loop run with encoder noise, and diagnoses the file told nothing else. Writes
+``check.csv`` (one row per case) and ``check.md`` (confusion matrix, location accuracy,
+parameter errors, shrink) atomically after every case; a restart with the same seed and
+duration skips the cases already in ``check.csv`` (resumable).
 """
 
 from __future__ import annotations
@@ -24,12 +26,25 @@ from simgap.sim2real.dataset import write_text_atomic
 from simgap.sim2real.diagnose import diagnose
 from simgap.sim2real.recorder import record
 
-EFFECT_TYPES = ("none", "joint_friction", "payload", "actuator_delay", "sensor_bias", "backlash")
+EFFECT_TYPES = ("none", "joint_friction", "payload", "actuator_delay", "sensor_bias", "backlash",
+                "link_elasticity")
+#: Effects drawn per robot; the crane's nominal model is rigid (pcd=0).
+ROBOT_EFFECTS = {
+    "arm6": EFFECT_TYPES[:6],
+    "crane": ("none", "link_elasticity", "joint_friction", "payload", "actuator_delay",
+              "sensor_bias"),
+}
+#: Probability that a case is on the crane.
+CRANE_PROBABILITY = 0.3
+#: Sample rate of the crane runs, Hz (its flexible boom steps at 1/14 of it).
+CRANE_RATE = 500.0
 #: Probability that a case carries two effects.
 PAIR_PROBABILITY = 0.15
 NOISE_Q, NOISE_QD = 1e-4, 1e-3
-#: Bodies a payload may hide on (arm6); ``ee`` and ``link6`` are the same point.
-PAYLOAD_BODIES = ("link3", "link4", "link5", "ee")
+#: Bodies a payload may hide on, and its mass range (kg); arm6's ``ee`` and ``link6`` are
+#: the same point.
+PAYLOAD_BODIES = {"arm6": ("link3", "link4", "link5", "ee"), "crane": ("link3", "ee")}
+PAYLOAD_MASS = {"arm6": (0.5, 5.0), "crane": (50.0, 500.0)}
 EQUIVALENT = {"link6": "ee"}
 
 
@@ -42,7 +57,13 @@ def draw_effect(kind: str, rng: np.random.Generator, robot: Any) -> str:
         c, v = lim * rng.uniform(0.005, 0.05), lim * rng.uniform(0.002, 0.02)
         return f"joint_friction:{j}:coulomb={c:.4g},viscous={v:.4g}"
     if kind == "payload":
-        return f"payload:{rng.choice(PAYLOAD_BODIES)}:mass={rng.uniform(0.5, 5.0):.3g}"
+        lo, hi = PAYLOAD_MASS[robot.name]
+        return f"payload:{rng.choice(PAYLOAD_BODIES[robot.name])}:mass={rng.uniform(lo, hi):.3g}"
+    if kind == "link_elasticity":
+        from simgap.models.effects.link_elasticity import LinkElasticity
+
+        k0 = LinkElasticity().equivalent_hinge(robot.params)[0]
+        return f"link_elasticity:link3:stiffness={k0 * np.exp(rng.uniform(-0.7, 0.7)):.5g}"
     if kind == "actuator_delay":
         loc = "all" if rng.random() < 0.2 else j
         return f"actuator_delay:{loc}:delay={0.002 * int(rng.integers(2, 16)):.3f}"
@@ -54,8 +75,23 @@ def draw_effect(kind: str, rng: np.random.Generator, robot: Any) -> str:
 
 
 def _param_error(truth: dict[str, float], found: dict[str, float], kind: str,
-                 dt: float) -> tuple[float | None, bool | None]:
-    """Largest relative parameter error and whether it meets the target (delay: 1 sample)."""
+                 dt: float, robot: Any = None) -> tuple[float | None, bool | None]:
+    """Largest relative parameter error and whether it meets the target (delay: 1 sample).
+
+    ``link_elasticity``: the fitted model's stiffness at the true PCD (same static tip
+    compliance), the identifiable combination; damping and location are flagged.
+    """
+    if kind == "link_elasticity":
+        from simgap.models.effects.link_elasticity import LinkElasticity
+        from simgap.sim2real.elastic import equivalent_stiffness
+
+        k, _, s = LinkElasticity(**{k: v for k, v in truth.items()
+                                    if k in ("stiffness", "damping", "pcd")}
+                                 ).equivalent_hinge(robot.params)
+        if "tip_compliance" not in found:
+            return None, None
+        rel = abs(equivalent_stiffness(found, s) - k) / k
+        return rel, bool(rel <= 0.15)
     if kind == "actuator_delay":
         err = abs(found.get("delay", np.inf) - truth["delay"])
         return err / truth["delay"], bool(err <= dt + 1e-9)
@@ -69,15 +105,18 @@ def _param_error(truth: dict[str, float], found: dict[str, float], kind: str,
 def run_case(case: int, seed: int, seconds: float) -> dict[str, Any]:
     """Draw, record and diagnose one case; the CSV row."""
     rng = np.random.default_rng([seed, case])
-    robot = load_robot("arm6")
-    kind = str(rng.choice(EFFECT_TYPES))
+    crane = rng.random() < CRANE_PROBABILITY
+    name = "crane" if crane else "arm6"
+    robot = load_robot("crane", pcd=0) if crane else load_robot("arm6")
+    kinds = ROBOT_EFFECTS[name]
+    kind = str(rng.choice(kinds))
     specs = [] if kind == "none" else [draw_effect(kind, rng, robot)]
     if kind != "none" and rng.random() < PAIR_PROBABILITY:
-        other = str(rng.choice([k for k in EFFECT_TYPES[1:] if k != kind]))
+        other = str(rng.choice([k for k in kinds[1:] if k != kind]))
         specs.append(draw_effect(other, rng, robot))
     effects = [parse_spec(s, robot) for s in specs]
     ds = record(robot, effects, seconds=seconds, seed=int(rng.integers(1 << 30)),
-                noise_q=NOISE_Q, noise_qd=NOISE_QD)
+                rate=CRANE_RATE if crane else None, noise_q=NOISE_Q, noise_qd=NOISE_QD)
     t0 = time.process_time()
     out = diagnose(ds)
     cpu = time.process_time() - t0
@@ -89,9 +128,10 @@ def run_case(case: int, seed: int, seconds: float) -> dict[str, Any]:
     first = effects[0] if effects else None
     rel, ok = (None, None)
     if first is not None and out["effect"] == first.name and len(effects) == 1:
-        rel, ok = _param_error(first.parameters(), out["parameters"], first.name, ds.dt)
+        rel, ok = _param_error(first.parameters(), out["parameters"], first.name, ds.dt, robot)
     return {
-        "case": case, "robot": "arm6", "truth": ";".join(to_spec(e) for e in effects) or "none",
+        "case": case, "seed": seed, "seconds": seconds, "robot": name,
+        "truth": ";".join(to_spec(e) for e in effects) or "none",
         "true_effect": true[0][0], "true_location": true[0][1], "n_effects": len(effects),
         "found_effect": out["effect"], "found_location": found[0][1],
         "found_all": ";".join(f"{a}:{b}" for a, b in found),
@@ -102,6 +142,7 @@ def run_case(case: int, seed: int, seconds: float) -> dict[str, Any]:
         "param_rel_error": rel, "param_ok": ok, "parameters": json.dumps(out["parameters"]),
         "gap_before": out["gap_before"], "gap_after": out["gap_after"], "shrink": out["shrink"],
         "cpu_s": cpu,
+        "pcd_tip_gaps": json.dumps([r["tip_gap_m"] for r in out.get("link_elasticity_pcds", [])]),
     }
 
 
@@ -109,7 +150,8 @@ def summarise(rows: list[dict[str, Any]]) -> str:
     """Markdown summary: confusion matrix, accuracies, parameter errors, shrink."""
     single = [r for r in rows if r["n_effects"] <= 1]
     pairs = [r for r in rows if r["n_effects"] == 2]
-    labels = list(EFFECT_TYPES)
+    labels = [k for k in EFFECT_TYPES if any(k in (r["true_effect"], r["found_effect"])
+                                             for r in rows)]
     conf = Counter((r["true_effect"], r["found_effect"]) for r in single)
     head = "| true \\ found | " + " | ".join(labels) + " |\n|" + " --- |" * (len(labels) + 1)
     body = "\n".join(f"| {t} | " + " | ".join(str(conf[(t, f)]) for f in labels) + " |"
@@ -136,12 +178,53 @@ def summarise(rows: list[dict[str, Any]]) -> str:
   {frac(eff, 'param_ok')}
 - median held-out shrink, correctly named: {np.median(shr) if shr else float('nan'):.1%}
 - CPU per diagnosis: median {np.median(cpu):.1f} s, max {max(cpu):.1f} s
-"""
+{_per_robot(rows, frac)}"""
 
 
-def run_check(cases: int, seed: int, out: Path, seconds: float = 20.0) -> str:
-    """Run ``cases`` blinded cases; writes ``out/check.csv`` and ``out/check.md``."""
-    rows = [run_case(k, seed, seconds) for k in range(cases)]
+def _per_robot(rows: list[dict[str, Any]], frac: Any) -> str:
+    """One line per robot: named, clean, location, pair accuracy and case count."""
+    lines = []
+    for name in sorted({r["robot"] for r in rows}):
+        rs = [r for r in rows if r["robot"] == name]
+        eff = [r for r in rs if r["n_effects"] == 1]
+        clean = [r for r in rs if r["n_effects"] == 0]
+        lines.append(f"- {name} ({len(rs)} cases): named {frac(eff, 'effect_ok')}, none on "
+                     f"clean {frac(clean, 'effect_ok')}, location {frac(eff, 'location_ok')}, "
+                     f"pairs {frac([r for r in rs if r['n_effects'] == 2], 'both_ok')}, "
+                     f"parameters {frac(eff, 'param_ok')}")
+    le = [r for r in rows if r["true_effect"] == "link_elasticity" and r["n_effects"] == 1]
+    if le:
+        lines.append("- crane link_elasticity on link3: named and located "
+                     f"{frac(le, 'location_ok')}; tip gap per PCD count k = 0, 1, 2 (m), per case: "
+                     + "; ".join(r["pcd_tip_gaps"] for r in le if r["pcd_tip_gaps"] != "[]"))
+    return "\n".join(lines) + "\n"
+
+
+def _typed(value: str) -> Any:
+    """A CSV cell back as None, bool, int, float or str."""
+    if value == "":
+        return None
+    if value in ("True", "False"):
+        return value == "True"
+    for kind in (int, float):
+        try:
+            return kind(value)
+        except ValueError:
+            pass
+    return value
+
+
+def read_rows(path: Path, seed: int, seconds: float) -> list[dict[str, Any]]:
+    """Rows of an earlier ``check.csv`` made with ``seed`` and ``seconds`` (none if absent)."""
+    if not path.exists():
+        return []
+    with open(path, newline="") as fh:
+        rows = [{k: _typed(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+    return [r for r in rows if r.get("seed") == seed and r.get("seconds") == seconds]
+
+
+def _write(rows: list[dict[str, Any]], out: Path, cases: int, seed: int,
+           seconds: float) -> str:
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
     writer.writeheader()
@@ -149,5 +232,26 @@ def run_check(cases: int, seed: int, out: Path, seconds: float = 20.0) -> str:
     write_text_atomic(out / "check.csv", buf.getvalue())
     summary = summarise(rows)
     cmd = f"simgap sim2real-check --cases {cases} --seed {seed} --seconds {seconds:g}"
-    write_text_atomic(out / "check.md", f"Command: `{cmd}`\n\n{summary}")
+    done = "" if len(rows) >= cases else f" ({len(rows)} of {cases} done; rerun it to resume)"
+    write_text_atomic(out / "check.md", f"Command: `{cmd}`{done}\n\n{summary}")
+    return summary
+
+
+def run_check(cases: int, seed: int, out: Path, seconds: float = 20.0) -> str:
+    """Run ``cases`` blinded cases; writes ``out/check.csv`` and ``out/check.md``.
+
+    Cases already in ``out/check.csv`` (same seed and duration) are kept and skipped; both
+    files are rewritten atomically after every new case.
+    """
+    rows = read_rows(out / "check.csv", seed, seconds)
+    have = {r["case"] for r in rows}
+    summary = summarise(rows) if rows else ""
+    for k in range(cases):
+        if k in have:
+            continue
+        rows.append(run_case(k, seed, seconds))
+        rows.sort(key=lambda r: r["case"])
+        summary = _write(rows, out, cases, seed, seconds)
+    if rows and not summary:
+        summary = _write(rows, out, cases, seed, seconds)
     return summary

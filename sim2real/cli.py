@@ -15,7 +15,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="effect SPEC name[:location][:k=v,...]; repeat for several; 'none': none")
     p.add_argument("--out", required=True, help="output .npz")
     p.add_argument("--seconds", type=float, default=20.0, help="duration, s")
-    p.add_argument("--rate", type=float, default=None, help="sample rate, Hz (default physics)")
+    p.add_argument("--rate", type=float, default=None,
+                   help="sample rate, Hz (default: the nominal model's physics rate)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--noise-q", type=float, default=0.0, help="encoder noise std, rad or m")
     p.add_argument("--noise-qd", type=float, default=0.0, help="velocity noise std, rad/s or m/s")
@@ -36,11 +37,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _record(args: argparse.Namespace) -> int:
-    from simgap.models import load_robot
     from simgap.sim2real.dataset import save
+    from simgap.sim2real.diagnose import nominal_robot
     from simgap.sim2real.recorder import record
 
-    robot = load_robot(args.robot)
+    robot = nominal_robot(args.robot)  # the model the diagnosis compares with (crane: pcd=0)
     effects = tuple(e for e in args.effect if e != "none")
     ds = record(robot, effects, seconds=args.seconds, rate=args.rate, seed=args.seed,
                 noise_q=args.noise_q, noise_qd=args.noise_qd)

@@ -20,6 +20,7 @@ import numpy as np
 
 from simgap.models import load_robot
 from simgap.models.robot import Robot
+from simgap.sim2real import elastic
 from simgap.sim2real.candidates import enumerate_candidates
 from simgap.sim2real.dataset import Dataset
 from simgap.sim2real.dynamics import NominalModel
@@ -58,6 +59,12 @@ GAP_METRIC = (
     "position prediction error (rad for hinges, m for slides) of the model started from the "
     "low-passed measured state and driven by the recorded commands for {h:g} s per window; "
     "held-out data: every third block of {b:g} s of the run"
+)
+
+TIP_METRIC = (
+    "tip_gap_m: RMS gripper position error (m) of the k-PCD model's observer replay (recorded "
+    "commands plus a stiff PD onto the measured q1 q2 q3) against the recorded ee, over the "
+    "part of the run after the first {f:.0%} (the part the PCD parameters are fitted on)"
 )
 
 
@@ -118,6 +125,12 @@ def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
         shares = sorted(robot.joint_names, key=lambda n: -where["joints"][n]["share"])
         short += [fit_backlash(sig, j) for j in shares[:2]]
 
+    pcd_fits: dict[int, elastic.PcdFit] = {}
+    if elastic.applicable(robot):
+        # A flexible boom: the seed's one-PCD model, fitted and replayed with its observer.
+        pcd_fits[1] = elastic.fit_pcd(sig, 1)
+        short.append(pcd_fits[1].fit)
+
     scored: list[tuple[Fit, float, float]] = []
     for f in short:
         g = gap(rollout_errors(sig, f.hypothesis, test_starts, horizon))
@@ -162,13 +175,18 @@ def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
         out["notes"].append(f"{best.candidate.location} and {', '.join(best.candidate.aliases)} "
                             "are the same point: the data cannot tell them apart")
     if named and two_effects and best_gap > SECOND_EFFECT_LEFT * gap_before:
-        pair = _second_effect(sig, best, test_starts, horizon)
+        pair = _second_effect(sig, best, test_starts, horizon,
+                              pcd_fits[1].fit if 1 in pcd_fits else None)
         if pair is not None and pair[1] < SECOND_EFFECT_GAIN * best_gap:
             f2, g2 = pair
             out["two_effect"] = {
                 "effects": [_entry(best, best_score), _entry(f2, g2 / gap_before)],
                 "gap_after": g2, "shrink": 1.0 - g2 / gap_before,
             }
+    if named and best.candidate.effect == "link_elasticity":
+        out["link_elasticity_pcds"] = _pcd_table(sig, pcd_fits, test_starts, horizon,
+                                                 gap_before)
+        out["tip_gap_metric"] = TIP_METRIC.format(f=elastic.FIT_FRACTION)
     if not named:
         out["notes"].append(
             f"no candidate shrinks the held-out gap by {MIN_SHRINK:.0%} (best: "
@@ -178,9 +196,26 @@ def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
     return out
 
 
+def _pcd_table(sig: Signals, pcd_fits: dict[int, elastic.PcdFit], starts: np.ndarray,
+               horizon: int, gap_before: float) -> list[dict[str, Any]]:
+    """The gap as PCDs are added (seed 000's k = 0, 1, 2), joint-space and at the gripper."""
+    rows = []
+    for k in elastic.PCD_COUNTS:
+        pf = pcd_fits.get(k) or elastic.fit_pcd(sig, k)
+        g = gap_before if k == 0 else gap(rollout_errors(sig, pf.fit.hypothesis, starts,
+                                                          horizon))
+        rows.append({"k": k, "gap_after": g, "shrink": 1.0 - g / gap_before,
+                     "tip_gap_m": pf.tip_gap, "parameters": pf.fit.parameters,
+                     "nfev": pf.summary.get("nfev", 0)})
+    return rows
+
+
 def _second_effect(sig: Signals, first: Fit, starts: np.ndarray, horizon: int,
-                   ) -> tuple[Fit, float] | None:
-    """Best second effect on top of ``first``: refit on what ``first`` leaves, replay the pair."""
+                   elastic_fit: Fit | None = None) -> tuple[Fit, float] | None:
+    """Best second effect on top of ``first``: refit on what ``first`` leaves, replay the pair.
+
+    ``elastic_fit`` (the crane's one-PCD model, fitted alone) is also tried as the second.
+    """
     target = sig.ef - first.yhat if first.yhat is not None else sig.ef
     fits = []
     for cand in enumerate_candidates(sig):
@@ -197,6 +232,11 @@ def _second_effect(sig: Signals, first: Fit, starts: np.ndarray, horizon: int,
         g = gap(rollout_errors(sig, first.hypothesis.combine(f.hypothesis), starts, horizon))
         if best is None or g < best[1]:
             best = (f, g)
+    if elastic_fit is not None and first.candidate.effect != "link_elasticity":
+        g = gap(rollout_errors(sig, first.hypothesis.combine(elastic_fit.hypothesis), starts,
+                               horizon))
+        if best is None or g < best[1]:
+            best = (elastic_fit, g)
     return best
 
 

@@ -99,6 +99,27 @@ class ExcitingController:
         return np.clip(u, -self.effort, self.effort)
 
 
+def settle_springs(plant: Plant, iterations: int = 50) -> None:
+    """Put the unmeasured spring joints (a flexible boom's hinges) in static equilibrium.
+
+    Joints that are neither controlled nor the link side of a controlled joint and have a
+    stiffness are set to ``q = -bias / stiffness`` by fixed-point iteration, at rest.
+    """
+    m, d = plant.model, plant.data
+    controlled = set(plant.qpos_idx.tolist()) | set(plant._follow_qpos.tolist())
+    extra = [j for j in range(m.njnt) if m.jnt_qposadr[j] not in controlled
+             and m.jnt_stiffness[j] > 0 and m.jnt_type[j] in (2, 3)]  # slide, hinge
+    if not extra:
+        return
+    qa, da = m.jnt_qposadr[extra], m.jnt_dofadr[extra]
+    stiff = m.jnt_stiffness[extra]
+    d.qvel[da] = 0.0
+    for _ in range(iterations):
+        mujoco.mj_forward(m, d)
+        d.qpos[qa] = m.qpos_spring[qa] - d.qfrc_bias[da] / stiff
+    mujoco.mj_forward(m, d)
+
+
 def record(
     robot: Robot,
     effects: Sequence[str | Effect] = (),
@@ -117,8 +138,8 @@ def record(
         controller: ``u = controller(t, q, qd)`` on measurements; default
             :class:`ExcitingController` with ``seed``.
         seconds: duration, s.
-        rate: sample (control) rate, Hz; default the physics rate ``1 / timestep``; it must
-            divide it.
+        rate: sample (control) rate, Hz; default the nominal model's physics rate (``1 /
+            (timestep substeps)`` of the plant); it must divide the plant's physics rate.
         seed: seeds the reference phases, the effects' randomness and the noise.
         noise_q: encoder noise standard deviation on positions, rad or m.
         noise_qd: standard deviation on velocities, rad/s or m/s.
@@ -133,7 +154,8 @@ def record(
     effs = resolve(robot, tuple(effects))
     plant = Plant(robot, effs)
     timestep = float(plant.model.opt.timestep)
-    rate = 1.0 / timestep if rate is None else float(rate)
+    # default: the nominal model's rate (a flexible boom substeps it, see Plant.substeps)
+    rate = 1.0 / (timestep * plant.substeps) if rate is None else float(rate)
     n_sub = int(round(1.0 / (rate * timestep)))
     if not (rate > 0 and n_sub >= 1 and abs(n_sub * rate * timestep - 1) < 1e-6):
         raise ValueError(f"rate {rate} Hz must divide the physics rate {1 / timestep:g} Hz")
@@ -147,6 +169,7 @@ def record(
     n = len(robot.joint_names)
     q0 = ctrl.reference(0.0)[0] if isinstance(ctrl, ExcitingController) else plant.joint_state()[0]
     plant.set_state(q0, np.zeros(n))
+    settle_springs(plant)
     plant.reset(rng)
     ts = np.arange(n_t) / rate
     qs, qds, us, ees = (np.zeros((n_t, n)), np.zeros((n_t, n)), np.zeros((n_t, n)),

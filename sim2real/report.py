@@ -12,17 +12,20 @@ import numpy as np
 from simgap.sim2real.dataset import Dataset, write_text_atomic
 from simgap.sim2real.diagnose import nominal_robot
 from simgap.sim2real.dynamics import NominalModel
+from simgap.sim2real.elastic import fit_pcd
 from simgap.sim2real.rollout import HORIZON, Hypothesis, rollout_errors, window_starts
-from simgap.sim2real.signals import prepare
+from simgap.sim2real.signals import Signals, prepare
 
 
-def _hypothesis(ds: Dataset, result: dict[str, Any]) -> Hypothesis:
+def _hypothesis(ds: Dataset, result: dict[str, Any], sig: Signals) -> Hypothesis:
     """The identified model of ``result`` as a replayable hypothesis."""
     from simgap.models.effects.spec import parse_spec
 
     eff = result["effect"]
     if eff == "none":
         return Hypothesis()
+    if eff == "link_elasticity":  # refit the one-PCD model (its observer state is not in the JSON)
+        return fit_pcd(sig, 1).fit.hypothesis
     robot = nominal_robot(ds.robot)
     names = robot.joint_names
     params = result["parameters"]
@@ -40,6 +43,26 @@ def _hypothesis(ds: Dataset, result: dict[str, Any]) -> Hypothesis:
     return Hypothesis((parse_spec(spec, robot),))
 
 
+def _pcd_section(result: dict[str, Any]) -> str:
+    """Markdown table of the gap as PCDs are added (crane ``link_elasticity`` only)."""
+    rows = result.get("link_elasticity_pcds")
+    if not rows:
+        return ""
+    def tip(r: dict[str, Any]) -> str:
+        return "n/a (no ee)" if r["tip_gap_m"] is None else f"{r['tip_gap_m']:.4g}"
+
+    body = "\n".join(
+        f"| {r['k']} | {r['gap_after']:.4g} | {r['shrink']:.1%} | {tip(r)} | "
+        f"{r['parameters'].get('tip_compliance', float('nan')):.4g} |" for r in rows)
+    return f"""## The gap as points critical to deformation are added (seed 000)
+| PCDs k | held-out joint gap (rad / m) | shrink | held-out tip gap (m) | tip compliance (m/N) |
+| --- | --- | --- | --- | --- |
+{body}
+
+Joint gap: the metric above. {result.get('tip_gap_metric', '')}.
+"""
+
+
 def write_report(ds: Dataset, result: dict[str, Any], folder: Path) -> Path:
     """Write ``report.md``, ``report.html`` and PNG plots to ``folder``; returns the Markdown."""
     import matplotlib
@@ -55,7 +78,7 @@ def write_report(ds: Dataset, result: dict[str, Any], folder: Path) -> Path:
     horizon = int(round(HORIZON / sig.dt))
     starts = window_starts(sig, sig.test, horizon)
     before = rollout_errors(sig, Hypothesis(), starts, horizon)
-    after = rollout_errors(sig, _hypothesis(ds, result), starts, horizon)
+    after = rollout_errors(sig, _hypothesis(ds, result, sig), starts, horizon)
     rb = np.sqrt(np.mean(before**2, axis=(0, 1)))
     ra = np.sqrt(np.mean(after**2, axis=(0, 1)))
 
@@ -115,6 +138,7 @@ Held-out gap {result['gap_before']:.4g} -> {result['gap_after']:.4g}
 
 Notes: {"; ".join(result.get('notes', [])) or "none"}
 
+{_pcd_section(result)}
 ## Where (per joint)
 | joint | nominal RMS | identified RMS | residual share |
 | --- | --- | --- | --- |

@@ -14,6 +14,7 @@ import mujoco
 import numpy as np
 
 from simgap.models.effects import Effect, Plant
+from simgap.models.robot import Robot
 from simgap.sim2real.signals import Signals
 
 #: Prediction horizon, s.
@@ -30,6 +31,11 @@ class Hypothesis:
         effects: model-edit effects (friction, payload, backlash).
         shift: per-joint command delay, samples (None: none).
         bias: per-joint encoder offset, rad or m (None: none).
+        robot: a replacement for the nominal robot with extra, unmeasured joints (the
+            crane with k PCDs); None: the nominal robot.
+        hidden: ``(qpos, qvel)`` of the replacement's full state per sample (T, nq) and
+            (T, nv), estimated by an observer: each window starts its unmeasured joints
+            there.
 
     """
 
@@ -37,12 +43,18 @@ class Hypothesis:
     shift: np.ndarray | None = None
     bias: np.ndarray | None = None
     label: str = field(default="nominal")
+    robot: Robot | None = None
+    hidden: tuple[np.ndarray, np.ndarray] | None = None
 
     def combine(self, other: Hypothesis) -> Hypothesis:
-        """Both hypotheses at once."""
+        """Both hypotheses at once (at most one of them may replace the robot)."""
+        if self.robot is not None and other.robot is not None:
+            raise ValueError("cannot combine two hypotheses that both replace the robot")
         shift = _add(self.shift, other.shift)
         bias = _add(self.bias, other.bias)
-        return Hypothesis(self.effects + other.effects, shift, bias, f"{self.label}+{other.label}")
+        keep = self if self.robot is not None else other
+        return Hypothesis(self.effects + other.effects, shift, bias,
+                          f"{self.label}+{other.label}", keep.robot, keep.hidden)
 
 
 def _add(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:
@@ -70,7 +82,7 @@ def window_starts(sig: Signals, mask: np.ndarray, horizon: int) -> np.ndarray:
 def rollout_errors(sig: Signals, hyp: Hypothesis, starts: np.ndarray,
                    horizon: int) -> np.ndarray:
     """Prediction errors ``(W, horizon, n)`` of ``hyp`` (rad or m), window by window."""
-    robot = sig.nominal.robot
+    robot = hyp.robot or sig.nominal.robot
     plant = Plant(robot, hyp.effects)
     n = sig.n
     n_sub = max(1, int(round(sig.dt / plant.model.opt.timestep)))
@@ -89,7 +101,7 @@ def rollout_errors(sig: Signals, hyp: Hypothesis, starts: np.ndarray,
     previous = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(_quiet)
     try:
-        _replay(plant, starts, horizon, u_all, bias, qf, qdf, qidx, n_sub, rng, out)
+        _replay(plant, starts, horizon, u_all, bias, qf, qdf, qidx, n_sub, rng, out, hyp.hidden)
     finally:
         mujoco.set_mju_user_warning(previous)
     return out
@@ -101,10 +113,17 @@ def _quiet(msg: str) -> None:
 
 def _replay(plant: Plant, starts: np.ndarray, horizon: int, u_all: np.ndarray, bias: np.ndarray,
             qf: np.ndarray, qdf: np.ndarray, qidx: np.ndarray, n_sub: int,
-            rng: np.random.Generator, out: np.ndarray) -> None:
+            rng: np.random.Generator, out: np.ndarray,
+            hidden: tuple[np.ndarray, np.ndarray] | None = None) -> None:
     data = plant.data
+    m = plant.model
+    free_q = np.setdiff1d(np.arange(m.nq), qidx)
+    free_v = np.setdiff1d(np.arange(m.nv), plant.qvel_idx)
     for w, s in enumerate(starts):
         mujoco.mj_resetData(plant.model, data)
+        if hidden is not None:
+            data.qpos[free_q] = hidden[0][s, free_q]
+            data.qvel[free_v] = hidden[1][s, free_v]
         plant.set_state(qf[s] - bias, qdf[s])
         plant.reset(rng)
         for k in range(horizon):
