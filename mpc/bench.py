@@ -5,7 +5,8 @@ States come from closed-loop runs of the fast MPC on ``simgap/Arm6Reach-v0`` (ev
 appear). At each recorded state both solvers get the same problem (same ``x0``, target
 and primal warm start, the shifted previous closed-loop plan); the fast solver also gets
 the shifted multipliers, as it would in closed loop. The baseline's NLP is the same
-problem with casadi's default derivative strategy (``full_jacobian=False``). Reported:
+problem built as originally formulated, one SX function per interval with casadi's
+default derivative strategy (``full_jacobian=False, nested_step=False``). Reported:
 median and p95 wall time of the solver call (ms), iterations, failures and the ratio
 baseline / fast.
 """
@@ -112,9 +113,9 @@ def run_benchmark(
     policy = MPCPolicy.from_env(env, fast, config)
     env.close()
     records = collect_states(env_id, policy, episodes, seed, stride)
-    # The baseline gets the same NLP with casadi's default derivative strategy, as a user
-    # with default options would build it.
-    base_ocp = ReachOCP(policy.robot, replace(config, full_jacobian=False))
+    # The baseline gets the same NLP expanded in SX with casadi's default derivative
+    # strategy, as a user with default options would build it.
+    base_ocp = ReachOCP(policy.robot, replace(config, full_jacobian=False, nested_step=False))
     solvers = {fast: policy.solver, baseline: OCPSolver(base_ocp, baseline)}
     samples: list[dict[str, Any]] = []
     for i, rec in enumerate(records):

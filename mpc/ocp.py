@@ -51,9 +51,15 @@ class OCPConfig:
         w_ctrl: weight of the normalised torque ``|a|^2``.
         w_terminal: weight multiplying the terminal residual.
         gn_regularization: multiple of the identity added to the Gauss-Newton Hessian.
-        full_jacobian: differentiate the interval map through its full cse-reduced
-            Jacobian (casadi ``jac_penalty=0``; fastest for first derivatives) instead of
-            casadi's default directional derivatives (better for exact Hessians).
+        full_jacobian: differentiate through full cse-reduced Jacobians (casadi
+            ``jac_penalty=0``; fastest for first derivatives) instead of casadi's default
+            directional derivatives (better for exact Hessians). With ``nested_step`` it
+            applies to the ODE function, otherwise to the whole interval map.
+        nested_step: build the RK4 interval map as an MX graph of ``4 * rk4_steps`` calls
+            of ONE SX function ``ode``, so its derivatives are the ODE's (generated once,
+            ~15k instructions, 0.3 MB of C for arm6) chained by the graph. ``False``
+            expands the whole interval in SX: its full Jacobian alone is 2.7 MB of C for
+            arm6 and takes minutes to compile. Collocation always expands in SX.
 
     """
 
@@ -69,6 +75,7 @@ class OCPConfig:
     w_terminal: float = 10.0
     gn_regularization: float = 1e-6
     full_jacobian: bool = True
+    nested_step: bool = True
 
     def __post_init__(self) -> None:
         if self.horizon < 1:
@@ -128,10 +135,19 @@ class ReachOCP:
         x, a = ca.SX.sym("x", self.nx), ca.SX.sym("a", self.nu)
         q, qd = x[: self.n], x[self.n:]
         xdot = ca.vertcat(qd, fd(q, qd, ca.DM(self.effort) * a))
-        return ca.Function("ode", [x, a], [xdot], ["x", "a"], ["xdot"], {"cse": True})
+        opts: dict = {"cse": True}
+        if self.config.nested_step and self.config.full_jacobian:
+            opts["jac_penalty"] = 0  # one cse-reduced Jacobian per ODE call in the MX graph
+        return ca.Function("ode", [x, a], [xdot], ["x", "a"], ["xdot"], opts)
 
     def _make_rk4(self, steps: int, full_jacobian: bool = True) -> ca.Function:
-        x, a = ca.SX.sym("x", self.nx), ca.SX.sym("a", self.nu)
+        """``Function(x, a) -> x_next``: ``steps`` RK4 sub-steps over one interval.
+
+        With ``config.nested_step`` the step is an MX graph calling ``ode`` (its code and
+        derivatives are generated once); otherwise the ODE is inlined into one SX function.
+        """
+        sym = ca.MX.sym if self.config.nested_step else ca.SX.sym
+        x, a = sym("x", self.nx), sym("a", self.nu)
         h = self.config.interval / steps
         xk = x
         for _ in range(steps):
@@ -140,6 +156,8 @@ class ReachOCP:
             k3 = self._ode(xk + h / 2 * k2, a)
             k4 = self._ode(xk + h * k3, a)
             xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if self.config.nested_step:
+            return ca.Function("step", [x, a], [xk], ["x", "a"], ["x_next"])
         opts: dict = {"cse": True}
         if full_jacobian:  # one cse-reduced Jacobian, cheaper than 18 forward sweeps
             opts["jac_penalty"] = 0

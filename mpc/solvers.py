@@ -6,8 +6,10 @@ Presets (``SOLVERS``):
   Lagrangian, CasADi's virtual machine, no compiled code); only printing is silenced.
 * ``"sqp"``: CasADi's ``sqpmethod`` with the ``qrqp`` active-set QP solver, a
   Gauss-Newton Hessian (the cost is a sum of squares) and compiled evaluation: the
-  NLP's functions are generated as C, compiled once with ``gcc -O2`` into a shared
-  library cached under ``cache_dir`` keyed by a hash of the C source, and reused.
+  NLP's functions are generated as C, compiled once with ``gcc`` and ``CFLAGS`` into a
+  shared library cached under ``cache_dir`` keyed by a hash of the C source and the
+  flags, and reused. With the OCP's default ``nested_step`` the C holds the ODE and its
+  Jacobian once (~0.9 MB for arm6) and compiles in seconds.
 * ``"fatrop"``: the structure-exploiting interior-point solver FATROP (when this CasADi
   build has it), with automatic OCP structure detection. CasADi's fatrop interface
   accepts no user Hessian, so it uses the exact one, uncompiled.
@@ -30,6 +32,10 @@ import numpy as np
 from simgap.mpc.ocp import ReachOCP
 
 SOLVERS = ("ipopt", "sqp", "fatrop")
+
+#: gcc optimisation flags of the compiled presets. On arm6 (N=20) -O1 compiles in ~6 s
+#: against ~10 s for -O2 (1.5 s for -O0) and solves within ~5% of -O2 (-O0: 2x slower).
+CFLAGS: tuple[str, ...] = ("-O1",)
 
 
 @dataclass(frozen=True)
@@ -111,15 +117,23 @@ def _merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def compile_library(source: Path, cache_dir: Path) -> Path:
-    """Compile generated C ``source`` into ``cache_dir/<sha>.so`` unless it is there already."""
-    digest = hashlib.sha256(source.read_bytes()).hexdigest()[:20]
+def compile_library(source: Path, cache_dir: Path, flags: tuple[str, ...] | None = None) -> Path:
+    """Compile generated C ``source`` into ``cache_dir/<sha>.so`` unless it is there already.
+
+    Args:
+        source: the C file.
+        cache_dir: folder of the compiled libraries.
+        flags: gcc flags (default ``CFLAGS``); part of the cache key.
+
+    """
+    flags = CFLAGS if flags is None else tuple(flags)
+    digest = hashlib.sha256(source.read_bytes() + " ".join(flags).encode()).hexdigest()[:20]
     lib = cache_dir / f"nlp_{digest}.so"
     if lib.exists():
         return lib
     cache_dir.mkdir(parents=True, exist_ok=True)
     tmp = lib.with_suffix(f".{os.getpid()}.tmp.so")
-    cmd = ["gcc", "-O2", "-fPIC", "-shared", "-o", str(tmp), str(source), "-lm"]
+    cmd = ["gcc", *flags, "-fPIC", "-shared", "-o", str(tmp), str(source), "-lm"]
     try:
         subprocess.run(cmd, check=True, capture_output=True, text=True)
     except FileNotFoundError as err:

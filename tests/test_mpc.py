@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import shutil
 import warnings
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -13,7 +15,7 @@ from simgap.mpc.solvers import OCPSolver, SolverSpec, preset
 
 warnings.filterwarnings("ignore", category=FutureWarning)
 
-#: The sqp preset without compiled code (no gcc run in unit tests).
+#: The sqp preset without compiled code (most tests need no gcc run).
 SQP_VM = SolverSpec("sqpmethod", "gauss-newton", compiled=False, max_iter=30)
 HOME = np.array([0.0, 0.3, 0.1, 0.6, 0.0, 0.0])
 
@@ -162,3 +164,37 @@ def test_reference_governor_limits_distance(robot):
     near = np.r_[HOME, np.zeros(6), ee + np.array([0.1, 0.0, 0.0])]
     assert np.allclose(policy._refs(far), ee + np.array([0.3, 0.0, 0.0]))
     assert np.allclose(policy._refs(near), ee + np.array([0.1, 0.0, 0.0]))
+
+
+def test_nested_step_equals_expanded_step(robot):
+    """The MX-nested RK4 interval map and its Jacobian equal the one expanded in SX."""
+    cfg = OCPConfig(horizon=2, interval=0.04, rk4_steps=2)
+    nested = ReachOCP(robot, cfg).step
+    expanded = ReachOCP(robot, OCPConfig(**{**cfg.__dict__, "nested_step": False})).step
+    assert isinstance(nested, ca.Function) and nested.is_a("MXFunction")
+    assert expanded.is_a("SXFunction")
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        x, a = np.r_[rng.normal(size=6), rng.normal(size=6)], rng.uniform(-1, 1, 6)
+        assert np.allclose(nested(x, a), expanded(x, a), rtol=0, atol=1e-12)
+        jn = nested.jacobian()(x, a, nested(x, a))
+        je = expanded.jacobian()(x, a, expanded(x, a))
+        for blk_n, blk_e in zip(jn, je, strict=True):
+            assert np.allclose(blk_n, blk_e, rtol=0, atol=1e-9)
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="the compiled preset needs gcc")
+def test_compiled_sqp_matches_uncompiled(robot, ocp, tmp_path):
+    """The sqp preset's compiled library (built in an empty cache) gives the VM's solution."""
+    compiled = OCPSolver(ocp, "sqp", cache_dir=tmp_path)
+    assert list(tmp_path.glob("nlp_*.so")), "no library was compiled"
+    vm = OCPSolver(ocp, SolverSpec("sqpmethod", "gauss-newton", compiled=False, max_iter=3))
+    target = _target(robot, HOME + np.array([0.15, 0.1, 0.05, -0.1, 0.0, 0.0]))
+    x0 = np.r_[HOME, 0.2, -0.1, 0.0, 0.1, 0.0, 0.0]  # moving, rad/s
+    a, b = compiled.solve(x0, target), vm.solve(x0, target)
+    assert a.iterations == b.iterations and a.status == b.status
+    assert np.allclose(a.w, b.w, rtol=0, atol=1e-8)
+    assert np.isclose(a.cost, b.cost, rtol=1e-9)
+    again = OCPSolver(ocp, "sqp", cache_dir=tmp_path)  # a second build reuses the library
+    assert len(list(tmp_path.glob("nlp_*.so"))) == 1
+    assert np.allclose(again.solve(x0, target).w, a.w, rtol=0, atol=1e-12)
