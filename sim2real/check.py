@@ -15,10 +15,13 @@ import io
 import json
 import time
 from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from simgap.models import load_robot
 from simgap.models.effects.spec import parse_spec, to_spec
@@ -237,21 +240,26 @@ def _write(rows: list[dict[str, Any]], out: Path, cases: int, seed: int,
     return summary
 
 
-def run_check(cases: int, seed: int, out: Path, seconds: float = 20.0) -> str:
+def run_check(cases: int, seed: int, out: Path, seconds: float = 20.0, workers: int = 1) -> str:
     """Run ``cases`` blinded cases; writes ``out/check.csv`` and ``out/check.md``.
 
     Cases already in ``out/check.csv`` (same seed and duration) are kept and skipped; both
-    files are rewritten atomically after every new case.
+    files are rewritten atomically after every new case. Each case depends only on its
+    index and ``seed``, so ``workers > 1`` processes give the same rows in less time.
     """
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
     rows = read_rows(out / "check.csv", seed, seconds)
     have = {r["case"] for r in rows}
+    todo = [k for k in range(cases) if k not in have]
     summary = summarise(rows) if rows else ""
-    for k in range(cases):
-        if k in have:
-            continue
-        rows.append(run_case(k, seed, seconds))
-        rows.sort(key=lambda r: r["case"])
-        summary = _write(rows, out, cases, seed, seconds)
+    with ProcessPoolExecutor(workers) if workers > 1 else nullcontext() as pool:
+        results = (pool.map(run_case, todo, [seed] * len(todo), [seconds] * len(todo))
+                   if pool is not None else (run_case(k, seed, seconds) for k in todo))
+        for row in tqdm(results, total=len(todo), desc="sim2real-check", leave=False):
+            rows.append(row)
+            rows.sort(key=lambda r: r["case"])
+            summary = _write(rows, out, cases, seed, seconds)
     if rows and not summary:
         summary = _write(rows, out, cases, seed, seconds)
     return summary

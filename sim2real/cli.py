@@ -33,6 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--seconds", type=float, default=20.0)
     c.add_argument("--out", default="results/sim2real", help="output folder (check.csv)")
+    c.add_argument("--workers", type=int, default=1, help="cases run in parallel processes")
     c.set_defaults(func=_check)
 
 
@@ -74,6 +75,7 @@ def _check(args: argparse.Namespace) -> int:
 
     if args.cases < 1:
         raise ValueError(f"--cases must be >= 1, got {args.cases}")
-    summary = run_check(args.cases, args.seed, Path(args.out), seconds=args.seconds)
+    summary = run_check(args.cases, args.seed, Path(args.out), seconds=args.seconds,
+                        workers=args.workers)
     print(summary)
     return 0
