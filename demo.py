@@ -18,7 +18,7 @@ from typing import Any
 ENV_ID = "simgap/Arm6Reach-v0"
 
 
-def run_demo(out: Path, episodes: int = 3, seed: int = 0) -> list[dict[str, Any]]:
+def run_demo(out: Path, episodes: int = 5, seed: int = 0) -> list[dict[str, Any]]:
     """Run MPC and a random policy for ``episodes`` episodes each; write CSV, JSON and PNG."""
     import simgap  # noqa: F401  (registers the envs)
     from simgap.baselines.evaluate import run_episodes
@@ -106,7 +106,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``demo`` subcommand."""
     p = sub.add_parser("demo", help="short MPC vs random run on Arm6Reach -> results/demo/")
     p.add_argument("--out", type=Path, default=Path("results/demo"))
-    p.add_argument("--episodes", type=int, default=3)
+    p.add_argument("--episodes", type=int, default=5)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_main)
 
