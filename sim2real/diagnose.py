@@ -193,7 +193,20 @@ def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
             f"{best.candidate.effect}:{best.candidate.location}, {shrink:.1%})"
         )
     out["cpu_seconds"] = time.process_time() - t0
-    return out
+    return _plain(out)
+
+
+def _plain(value: Any) -> Any:
+    """``value`` with numpy scalars and arrays turned into Python ones (JSON-ready)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 def _pcd_table(sig: Signals, pcd_fits: dict[int, elastic.PcdFit], starts: np.ndarray,

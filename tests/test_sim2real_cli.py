@@ -25,10 +25,12 @@ def arm6() -> simgap.models.Robot:
 
 
 def test_where_puts_the_gap_on_the_planted_joint(arm6) -> None:
-    """The per-joint breakdown gives the friction joint the largest share of the residual."""
+    """The per-joint breakdown gives the friction joint the largest share; the result is JSON."""
     ds = record(arm6, ("joint_friction:q4:coulomb=8,viscous=4",), seconds=SECONDS, seed=2,
                 **NOISE)
-    where = diagnose(ds, two_effects=False)["where"]
+    out = diagnose(ds, two_effects=False)
+    json.dumps(out)  # plain Python types only (numpy bools once broke --json)
+    where = out["where"]
     assert where["largest_share"] == "q4"
     q4 = where["joints"]["q4"]
     assert q4["share"] > 0.5 and set(q4) >= {"speed", "acceleration", "gravity_load",
