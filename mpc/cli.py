@@ -7,6 +7,7 @@ import csv
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -28,6 +29,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="OCP interval, s (default: 2 env steps)")
     p.add_argument("--model", default="rnea", choices=("rnea", "lagrange"))
     p.add_argument("--integrator", default="rk4", choices=("rk4", "collocation"))
+    p.add_argument("--pcd", type=int, default=1,
+                   help="CraneAssembly only: PCDs of the MPC's model (0 rigid, 1 the seed's)")
+    p.add_argument("--wind", action="store_true", help="the env's default wind (wind=True)")
     p.add_argument("--out", default=None, help="folder for the per-episode CSV")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_mpc)
@@ -49,18 +53,26 @@ def cmd_mpc(args: argparse.Namespace) -> int:
     probe.close()
     config = OCPConfig(horizon=args.horizon, interval=args.interval or 2 * dt,
                        model=args.model, integrator=args.integrator)
-    made: list[MPCPolicy] = []
+    made: list[Any] = []
 
-    def make(env: gym.Env) -> MPCPolicy:
-        made.append(MPCPolicy.from_env(env, args.solver, config))
+    def make(env: gym.Env) -> Any:
+        if hasattr(env.unwrapped, "rigid_tip"):  # the crane: its own OCP, k-PCD model
+            from simgap.mpc.crane_policy import CraneMPCPolicy
+
+            made.append(CraneMPCPolicy.from_env(env, pcd=args.pcd, solver=args.solver))
+        else:
+            made.append(MPCPolicy.from_env(env, args.solver, config))
         return made[-1]
 
-    rows = run_episodes(args.env, make, args.episodes, args.seed, progress=not args.no_progress)
+    env_kwargs = {"wind": True} if args.wind else {}
+    rows = run_episodes(args.env, make, args.episodes, args.seed, env_kwargs=env_kwargs,
+                        progress=not args.no_progress)
     times = np.asarray(made[0].times_s) * 1e3
     err_key = next((k for k in _ERROR_KEYS if k in rows[0]), None)
     success = np.mean([r["success"] for r in rows])
-    print(f"{args.env}  solver={args.solver}  N={args.horizon}  interval={config.interval} s  "
-          f"model={args.model}  episodes={args.episodes}  seed={args.seed}")
+    ocp = made[0].ocp.config
+    print(f"{args.env}  solver={args.solver}  N={ocp.horizon}  interval={ocp.interval} s  "
+          f"episodes={args.episodes}  seed={args.seed}  wind={args.wind}")
     print(f"success rate: {success:.1%}")
     if err_key:
         errs = np.array([r[err_key] for r in rows])
