@@ -83,10 +83,13 @@ class AssemblyConfig:
                     height=self.wind_height)
 
 
-class AssemblyTask:
-    """CraneAssembly's per-task math on arrays with any leading batch shape.
+class CraneTask:
+    """CraneAssembly's task math on arrays with any leading batch shape ``(...)``.
 
-    ``dist``, ``sway`` and ``hold`` are ``(...)`` (m, m/s, steps), ``action`` ``(..., 3)``.
+    The single env calls it on one env (``(3,)`` vectors), the batched vector env
+    (:class:`~simgap.envs.vector.CraneAssemblyVectorEnv`) on ``(num_envs, 3)`` arrays, so
+    both compute the same numbers. ``dist``, ``sway``, ``tip_speed`` and ``hold`` are
+    ``(...)`` (m, m/s, m/s, steps); ``q``, ``tip``, ``action`` are ``(..., 3)``.
 
     Args:
         robot: the nominal crane (its rigid forward kinematics defines the poses).
@@ -134,6 +137,51 @@ class AssemblyTask:
         q = self.pick_q + rng.uniform(-noise, noise, (n, 3))
         return np.clip(q, self.q_low, self.q_high), np.zeros((n, 3))
 
+    def deflection(self, tip: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Tip deflection ``tip - rigid_tip(q)`` ``(..., 3)`` for true drive positions ``q``, m."""
+        return tip - self.rigid_tip(q)
+
+    def motion(self, tip: np.ndarray, tip_prev: np.ndarray, defl: np.ndarray,
+               defl_prev: np.ndarray, dt: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Deflection rate ``(..., 3)`` (m/s) and the step's scalar measures, ``(...)`` each.
+
+        Args:
+            tip: true tip position, m.
+            tip_prev: true tip position one step ago, m.
+            defl: tip deflection, m.
+            defl_prev: tip deflection one step ago, m.
+            dt: the env step, s.
+
+        Returns:
+            ``rate``, and ``dist`` (m, tip to target), ``sway`` (m/s, ``|rate|``),
+            ``tip_speed`` (m/s, tip displacement / dt) and ``deflection`` (m, ``|defl|``).
+
+        """
+        rate = (defl - defl_prev) / dt
+        return rate, {
+            "dist": np.sqrt(sq_norm(self.target - tip)),
+            "sway": np.sqrt(sq_norm(rate)),
+            "tip_speed": np.sqrt(sq_norm(tip - tip_prev)) / dt,
+            "deflection": np.sqrt(sq_norm(defl)),
+        }
+
+    def observe(self, q: np.ndarray, qd: np.ndarray, defl: np.ndarray,
+                rate: np.ndarray) -> np.ndarray:
+        """The observation ``(..., 18)`` (``(..., 12)`` without the tip sensor).
+
+        Args:
+            q: measured drive positions, rad (q3: m).
+            qd: measured drive velocities, rad/s (q3: m/s).
+            defl: tip deflection, m.
+            rate: its rate, m/s.
+
+        """
+        estimate = self.rigid_tip(q)
+        target = np.broadcast_to(self.target, estimate.shape)
+        if not self.config.tip_sensor:
+            return np.concatenate((q, qd, target, target - estimate), axis=-1)
+        return np.concatenate((q, qd, target, target - estimate - defl, defl, rate), axis=-1)
+
     def reward_dist(self, dist: np.ndarray) -> np.ndarray:
         """``-w_dist * dist`` (dist in m)."""
         return -self.config.w_dist * dist
@@ -143,8 +191,13 @@ class AssemblyTask:
         return -self.config.w_ctrl * ctrl_cost(action)
 
     def reward_sway(self, sway: np.ndarray) -> np.ndarray:
-        """``-w_sway * sway^2`` (sway: speed of the tip's deflection, m/s)."""
-        return -self.config.w_sway * sway**2
+        """``-w_sway * sway^2`` (sway: speed of the tip's deflection, m/s).
+
+        ``sway * sway``, not ``sway**2``: Python's float power (libm ``pow``) and numpy's
+        square differ in the last bit for about 1 in 1000 values, so the product keeps
+        the single env and the batched env bit-identical.
+        """
+        return -self.config.w_sway * (sway * sway)
 
     def reward_success(self, dist: np.ndarray, contact: np.ndarray) -> np.ndarray:
         """``w_success * [dist < success_tol and the element touches the wall]``."""
@@ -165,6 +218,14 @@ class AssemblyTask:
         """Consecutive steps placed: within tolerance, slower than ``hold_speed``, in contact."""
         cfg = self.config
         return (hold + 1) * ((dist < cfg.success_tol) & (tip_speed < cfg.hold_speed) & contact)
+
+    def is_success(self, hold: np.ndarray) -> np.ndarray:
+        """Whether the element has been held placed for ``hold_steps`` steps."""
+        return hold >= self.config.hold_steps
+
+
+#: The former name of :class:`CraneTask`.
+AssemblyTask = CraneTask
 
 
 class CraneAssemblyEnv(SimgapEnv):
@@ -311,7 +372,7 @@ class CraneAssemblyEnv(SimgapEnv):
         )
         cfg = make_config(self.default_config(), config)
         robot = load_robot("crane", pcd=cfg.pcd)
-        self.task = AssemblyTask(robot, cfg)
+        self.task = CraneTask(robot, cfg)
         names = ["q", "qd", "target", "tip_to_target"]
         if cfg.tip_sensor:
             names += ["tip_deflection", "tip_deflection_rate"]
@@ -405,9 +466,10 @@ class CraneAssemblyEnv(SimgapEnv):
         self._unstable = False
         self._last_info = {}
         tip = self._ee_xpos.copy()
-        defl = tip - self.task.rigid_tip(self._qpos[self._qpos_idx])
+        defl = self.task.deflection(tip, self._qpos[self._qpos_idx])
         self._tip_prev, self._defl_prev = tip, defl
-        obs = self._observation(defl, np.zeros(3))
+        q, qd = self._measure()
+        obs = self.task.observe(q, qd, defl, np.zeros(3))
         self._last_obs = obs
         dist = float(np.sqrt(sq_norm(self.task.target - tip)))
         return obs, {"dist": dist, "target": self.task.target.copy()}
@@ -417,77 +479,38 @@ class CraneAssemblyEnv(SimgapEnv):
         a = self._check_action(action)
         if self._unstable or self._apply_action(a):
             return self._unstable_step(a)
+        task = self.task
         tip = self._ee_xpos.copy()
-        defl = tip - self.task.rigid_tip(self._qpos[self._qpos_idx])
-        rate = (defl - self._defl_prev) / self.dt
-        obs = self._observation(defl, rate)
-        to_target = self.task.target - tip
-        dist = math.sqrt(to_target @ to_target)
-        sway = math.sqrt(rate @ rate)
-        move = tip - self._tip_prev
-        tip_speed = math.sqrt(move @ move) / self.dt
+        defl = task.deflection(tip, self._qpos[self._qpos_idx])
+        rate, motion = task.motion(tip, self._tip_prev, defl, self._defl_prev, self.dt)
+        q, qd = self._measure()
+        obs = task.observe(q, qd, defl, rate)
+        dist, sway, tip_speed = (float(motion[k]) for k in ("dist", "sway", "tip_speed"))
         force = self._contact_force()
         contact = force > 0.0
-        reward, info = self.task.reward(dist, a, sway, contact)
+        reward, info = task.reward(dist, a, sway, contact)
         reward = float(reward)
         if not (math.isfinite(reward) and np.isfinite(obs).all()):
             return self._unstable_step(a)
         self._tip_prev, self._defl_prev = tip, defl
         self._last_obs = obs
-        self._hold = hold = self.task.update_hold(self._hold, dist, tip_speed, contact)
+        self._hold = hold = task.update_hold(self._hold, dist, tip_speed, contact)
         info.update(
-            dist=dist, sway=sway, tip_speed=tip_speed, deflection=math.sqrt(defl @ defl),
-            contact=bool(contact), contact_force=force,
-            is_success=bool(hold >= self.config.hold_steps), target=self.task.target.copy(),
-            sim_unstable=False,
+            dist=dist, sway=sway, tip_speed=tip_speed, deflection=float(motion["deflection"]),
+            contact=bool(contact), contact_force=force, is_success=bool(task.is_success(hold)),
+            target=task.target.copy(), sim_unstable=False,
         )
         self._last_info = info
         return obs, reward, False, False, info
 
-    def _observation(self, defl: np.ndarray, rate: np.ndarray) -> np.ndarray:
-        """The observation from fresh readings and the tip deflection (and its rate)."""
-        q, qd = self._measure()
-        estimate = self.task.rigid_tip(q)
-        target = self.task.target
-        if not self.config.tip_sensor:
-            return np.concatenate((q, qd, target, target - estimate))
-        return np.concatenate((q, qd, target, target - estimate - defl, defl, rate))
-
     def _contact_force(self) -> float:
         """Total normal force of the wall on the element, N (0: no contact)."""
-        d = self.data
-        if d.ncon == 0:
-            return 0.0
-        pair = np.sort(d.contact.geom[: d.ncon], axis=1)
-        hit = np.flatnonzero((pair[:, 0] == min(self._element_geom, self._wall_geom))
-                             & (pair[:, 1] == max(self._element_geom, self._wall_geom)))
-        total = 0.0
-        wrench = np.zeros(6)
-        for i in hit:  # a few contact points at most
-            mujoco.mj_contactForce(self.model, d, int(i), wrench)
-            total += wrench[0]
-        return float(total)
+        return wall_force(self.model, self.data, self._element_geom, self._wall_geom)
 
     def _settle_elastic_joints(self) -> None:
-        """Put the plant's elastic joints in static equilibrium for the current drive pose.
-
-        Fixed-point iteration ``q_e <- q_e - r / k`` on the residual ``r`` of the elastic
-        joints' static balance (``mj_inverse`` at zero speed and acceleration: gravity minus
-        spring torque), with ``k`` their spring stiffness.
-        """
-        dofs, qadr, stiff = self._elastic
-        if dofs.size == 0:
-            return
-        m, d = self.model, self.data
-        d.qvel[:] = 0.0
-        d.qacc[:] = 0.0
-        for _ in range(100):
-            mujoco.mj_inverse(m, d)
-            step = d.qfrc_inverse[dofs] / stiff
-            d.qpos[qadr] -= step
-            if np.max(np.abs(step)) < 1e-13:
-                break
-        mujoco.mj_forward(m, d)
+        """Put the plant's elastic joints in static equilibrium (:func:`settle_elastic_joints`)."""
+        if settle_elastic_joints(self.model, self.data, self._elastic):
+            mujoco.mj_forward(self.model, self.data)
 
     def _unstable_step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         """The truncating step after a divergence: last finite observation, its reward."""
@@ -538,3 +561,60 @@ def _elastic_dofs(model: mujoco.MjModel, controlled: tuple[str, ...]
            and model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
     return (np.asarray(model.jnt_dofadr[ids], int), np.asarray(model.jnt_qposadr[ids], int),
             np.asarray(model.jnt_stiffness[ids], float))
+
+
+def settle_elastic_joints(model: mujoco.MjModel, data: mujoco.MjData,
+                          elastic: tuple[np.ndarray, np.ndarray, np.ndarray]) -> bool:
+    """Move the elastic joints of ``data`` to static equilibrium for its drive pose.
+
+    Fixed-point iteration ``q_e <- q_e - r / k`` on the residual ``r`` of the elastic
+    joints' static balance (``mj_inverse`` at zero speed and acceleration: gravity minus
+    spring torque), with ``k`` their spring stiffness; sets ``qvel = 0``. The caller runs
+    ``mj_forward`` afterwards (the batched env forwards its own rows instead).
+
+    Args:
+        model: the plant's model.
+        data: its data; only ``qpos``, ``qvel`` and ``qacc`` are written.
+        elastic: DOF and qpos addresses and stiffness (N m/rad), from :func:`_elastic_dofs`.
+
+    Returns:
+        False when the plant has no elastic joints (nothing was done).
+
+    """
+    dofs, qadr, stiff = elastic
+    if dofs.size == 0:
+        return False
+    data.qvel[:] = 0.0
+    data.qacc[:] = 0.0
+    for _ in range(100):
+        mujoco.mj_inverse(model, data)
+        step = data.qfrc_inverse[dofs] / stiff
+        data.qpos[qadr] -= step
+        if np.max(np.abs(step)) < 1e-13:
+            break
+    return True
+
+
+def wall_force(model: mujoco.MjModel, data: mujoco.MjData, element: int, wall: int) -> float:
+    """Total normal force between geoms ``element`` and ``wall`` in ``data``'s contacts, N.
+
+    The contacts are those of the last physics step (``mj_step`` leaves them in ``data``);
+    the normal forces (``mj_contactForce``) are summed in contact order. 0 when none.
+
+    Args:
+        model: the plant's model.
+        data: its data after a step.
+        element: geom id of the carried element.
+        wall: geom id of the wall.
+
+    """
+    if data.ncon == 0:
+        return 0.0
+    pair = np.sort(data.contact.geom[: data.ncon], axis=1)
+    hit = np.flatnonzero((pair[:, 0] == min(element, wall)) & (pair[:, 1] == max(element, wall)))
+    total = 0.0
+    wrench = np.zeros(6)
+    for i in hit:  # a few contact points at most
+        mujoco.mj_contactForce(model, data, int(i), wrench)
+        total += wrench[0]
+    return float(total)

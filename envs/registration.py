@@ -25,9 +25,10 @@ ENV_SPECS: tuple[EnvEntry, ...] = (
              "simgap.envs.vector:make_reach_vec"),
     EnvEntry("simgap/Arm6Track-v0", "simgap.envs.arm6_track_v0:Arm6TrackEnv", 250,
              "simgap.envs.vector:make_track_vec"),
-    # No batched env: its wind acts on every physics substep, so ``gym.make_vec`` falls
-    # back to ``vectorization_mode="sync"`` (a SyncVectorEnv of single envs).
-    EnvEntry("simgap/CraneAssembly-v0", "simgap.envs.crane_assembly_v0:CraneAssemblyEnv", 750),
+    # Its wind acts on every physics substep: the batched env raises for it, and
+    # ``vectorization_mode="sync"`` (a SyncVectorEnv of single envs) runs it.
+    EnvEntry("simgap/CraneAssembly-v0", "simgap.envs.crane_assembly_v0:CraneAssemblyEnv", 750,
+             "simgap.envs.vector:make_crane_vec"),
 )
 
 

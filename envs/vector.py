@@ -1,17 +1,19 @@
-"""Batched vector envs: many arm6 envs stepped in C by one ``mujoco.batch.Batch`` call.
+"""Batched vector envs: many simgap envs stepped in C by one ``mujoco.batch.Batch`` call.
 
 ``gym.make_vec("simgap/Arm6Reach-v0", num_envs=64)`` (or with
 ``vectorization_mode="vector_entry_point"``) returns :class:`Arm6ReachVectorEnv`;
-``simgap/Arm6Track-v0`` gives :class:`Arm6TrackVectorEnv`. Each step writes every env's
-torques into the batch's ``ctrl`` rows and runs all envs' ``frame_skip`` physics substeps in
-one ``Batch.step`` call on a thread pool (MuJoCo's batch: bit-identical to one ``MjData``
-per env at any thread count); there is no Python loop over envs or joints in a step.
+``simgap/Arm6Track-v0`` gives :class:`Arm6TrackVectorEnv` and ``simgap/CraneAssembly-v0``
+:class:`CraneAssemblyVectorEnv` (its wind needs ``vectorization_mode="sync"``). Each step
+writes every env's torques into the batch's ``ctrl`` rows and runs all envs' ``frame_skip``
+physics substeps in one ``Batch.step`` call on a thread pool (MuJoCo's batch: bit-identical
+to one ``MjData`` per env at any thread count); there is no Python loop over envs or joints
+in a step.
 Task math (target and path sampling, rewards, success) is the single env's
-(:class:`~simgap.envs.arm6_reach_v0.ReachTask`, :class:`~simgap.envs.arm6_track_v0.TrackTask`),
-called on ``(num_envs, ...)`` arrays.
+(:class:`~simgap.envs.arm6_reach_v0.ReachTask`, :class:`~simgap.envs.arm6_track_v0.TrackTask`,
+:class:`~simgap.envs.crane_assembly_v0.CraneTask`), called on ``(num_envs, ...)`` arrays.
 
 Semantics are those of ``SyncVectorEnv`` over ``gym.make`` of the single env, so that the
-two give the same observations, rewards and infos (tested to 1e-9):
+two give the same observations, rewards and infos (tested to 1e-9; the crane's bit for bit):
 
 - ``reset(seed=s)`` seeds env ``i`` with ``s + i`` (a list gives one seed per env), and
   each env draws its episodes from its own generator in the single env's order; this
@@ -24,11 +26,11 @@ two give the same observations, rewards and infos (tested to 1e-9):
   of the envs that reported it, as ``SyncVectorEnv`` builds it.
 
 Effects: those that only edit the model (``joint_friction``, ``payload``, ``backlash``,
-a contact work surface) cost nothing; those with ``ctrl``/``measure`` hooks
-(``sensor_bias``) run one hook object per env. Effects that act on every physics
-substep (``wind``, ``contact`` pushes, ``actuator_delay``) need a Python call between
-substeps, which one batched call cannot make: the batched env raises ``ValueError`` for
-them and ``vectorization_mode="sync"`` (or ``"async"``) runs them.
+``link_elasticity``, a contact work surface such as the crane's wall) cost nothing; those
+with ``ctrl``/``measure`` hooks (``sensor_bias``) run one hook object per env. Effects
+that act on every physics substep (``wind``, ``contact`` pushes, ``actuator_delay``) need a
+Python call between substeps, which one batched call cannot make: the batched env raises
+``ValueError`` for them and ``vectorization_mode="sync"`` (or ``"async"``) runs them.
 """
 
 from __future__ import annotations
@@ -79,6 +81,8 @@ class BatchedSimgapEnv(VectorEnv):
     """
 
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+    #: One MjData per env (a task that reads contacts after the step needs it).
+    _persistent = False
 
     def __init__(
         self,
@@ -121,7 +125,7 @@ class BatchedSimgapEnv(VectorEnv):
         self.nthread = int(nthread if nthread is not None else min(n, os.cpu_count() or 1))
         if self.nthread < 1:
             raise ValueError(f"nthread must be >= 1, got {self.nthread}")
-        self.batch = Batch(self.model, n, nthread=self.nthread)
+        self.batch = Batch(self.model, n, nthread=self.nthread, persistent=self._persistent)
         self._qpos, self._qvel = self.batch.bind("qpos"), self.batch.bind("qvel")
         self._ctrl = self.batch.bind("ctrl")
         self._ee = self.batch.bind("xpos")[:, self.model.body("ee").id]
@@ -175,6 +179,10 @@ class BatchedSimgapEnv(VectorEnv):
         raise NotImplementedError
 
     # -- physics ------------------------------------------------------------------------------
+    def _advance(self, sel: np.ndarray | None) -> None:
+        """Run ``frame_skip`` substeps of the envs ``sel`` (None: all); body poses current."""
+        self.batch.step(sel, nstep=self.frame_skip, stage=mujoco.mjtStage.mjSTAGE_POS)
+
     def _measure(self) -> tuple[np.ndarray, np.ndarray]:
         """Joint readings ``(n, nu)``: the true state through each env's sensor effects."""
         q, qd = self._qpos[:, self._qpos_idx], self._qvel[:, self._qvel_idx]
@@ -256,6 +264,7 @@ class BatchedSimgapEnv(VectorEnv):
         q, qd = self._measure()
         obs = self._observe(q, qd, self._ee.copy(), mask)
         self._last_obs[mask] = obs[mask]
+        obs[~mask] = self._last_obs[~mask]  # as SyncVectorEnv: the others keep their last obs
         info = self._reset_info(obs)
         return obs.copy(), {k: v for key, v in info.items() for k, v in
                             ((key, v), (f"_{key}", mask.copy()))}
@@ -293,7 +302,7 @@ class BatchedSimgapEnv(VectorEnv):
             sel = np.flatnonzero(stepped)
             self._ctrl[sel] = u[sel]
         if sel is None or sel.size:
-            self.batch.step(sel, nstep=self.frame_skip, stage=mujoco.mjtStage.mjSTAGE_POS)
+            self._advance(sel)
         n_bad = self._bad_counts()
         diverged = stepped & (n_bad != self._n_bad)
         self._n_bad[stepped] = n_bad[stepped]
@@ -496,6 +505,143 @@ class Arm6TrackVectorEnv(BatchedSimgapEnv):
         return reward, info
 
 
+class CraneAssemblyVectorEnv(BatchedSimgapEnv):
+    """``simgap/CraneAssembly-v0`` batched (:class:`~.crane_assembly_v0.CraneAssemblyEnv`).
+
+    The task math is the single env's :class:`~simgap.envs.crane_assembly_v0.CraneTask` on
+    ``(num_envs, 3)`` arrays: the tip deflection ``ee - rigid_tip(q)`` (true drive
+    positions), its rate, the observation (measured drives, and the tip sensor unless
+    ``tip_sensor=False``), rewards and the placement hold. The elastic joints (the seed's
+    ``q4, q5``, or the beam's hinges with ``effects=("link_elasticity",)``, whose smaller
+    timestep makes ``frame_skip`` = 10 * ``Plant.substeps``) are simulated, not observed.
+
+    Two parts differ in form from the single env, not in result:
+
+    - Reset: each reset env's elastic joints are settled into static equilibrium by the
+      single env's fixed-point iteration on ``mj_inverse`` (the batch has no inverse),
+      run on a scratch ``MjData`` per reset env (the per-episode loop, as the draws).
+    - The wall's normal force on the element is read from the contacts the last substep
+      left, which the batch does not bind: it runs ``persistent`` (one ``MjData`` per
+      env), steps without the final stages, calls the single env's
+      :func:`~simgap.envs.crane_assembly_v0.wall_force` for the envs that have any
+      contact (``ncon > 0``: only those touching something, near the wall), then computes
+      the position stage of all stepped envs in one more batched call.
+
+    Args:
+        num_envs: number of envs.
+        max_episode_steps: the time limit (``make_vec`` passes the registered 750).
+        nthread: batch threads (None: one per CPU, at most ``num_envs``).
+        **kwargs: the single env's keyword arguments (``wind``, ``contact``, ``effects``,
+            ``config``, ``render_mode``); ``wind`` and ``contact`` pushes act on every
+            substep and raise ``ValueError`` (use ``vectorization_mode='sync'``).
+
+    """
+
+    _persistent = True
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
+                 nthread: int | None = None, **kwargs: Any) -> None:
+        from simgap.envs.crane_assembly_v0 import CraneAssemblyEnv
+
+        super().__init__(CraneAssemblyEnv(**kwargs), num_envs, max_episode_steps, nthread)
+        n = self.num_envs
+        single = self.single
+        self._elastic = single._elastic
+        self._scratch = mujoco.MjData(single.model)
+        self._geoms = (single._element_geom, single._wall_geom)
+        self._ncon = self.batch.bind("ncon")
+        self._contact_data = mujoco.MjData(self.model)
+        self._force = np.zeros(n)
+        self._target = np.broadcast_to(self.task.target, (n, 3))
+        self._tip_prev = np.zeros((n, 3))
+        self._defl_prev = np.zeros((n, 3))
+        self._defl = np.zeros((n, 3))
+        self._motion: dict[str, np.ndarray] = {}
+        self._hold = np.zeros(n, dtype=np.int64)
+        # The last finite step's measures, for the truncating step after a divergence.
+        self._last = {"dist": np.zeros(n), "sway": np.zeros(n), "tip_speed": np.zeros(n),
+                      "deflection": np.zeros(n), "contact": np.zeros(n, dtype=bool),
+                      "contact_force": np.zeros(n)}
+
+    def _sample(self, i: int, rng: np.random.Generator, options: dict[str, Any] | None
+                ) -> tuple[np.ndarray, np.ndarray]:
+        q, qd = self.task.sample_start(rng, 1)
+        self._hold[i] = 0
+        return q[0], qd[0]
+
+    def _reset_envs(self, ids: np.ndarray, seeds: Sequence[int | None] | None,
+                    options: dict[str, Any] | None) -> None:
+        from simgap.envs.crane_assembly_v0 import settle_elastic_joints
+
+        super()._reset_envs(ids, seeds, options)
+        m, d = self.single.model, self._scratch
+        if self._elastic[0].size == 0:
+            return
+        for i in ids:
+            mujoco.mj_resetData(m, d)
+            d.qpos[:] = self._qpos[i]
+            settle_elastic_joints(m, d, self._elastic)
+            self._qpos[i] = d.qpos
+            self._qvel[i] = d.qvel
+        self.batch.forward(None if ids.size == self.num_envs else ids)
+
+    def _observe(self, q: np.ndarray, qd: np.ndarray, ee: np.ndarray,
+                 reset: np.ndarray) -> np.ndarray:
+        defl = self.task.deflection(ee, self._qpos[:, self._qpos_idx])
+        if reset.any():
+            self._tip_prev[reset] = ee[reset]
+            self._defl_prev[reset] = defl[reset]
+        rate, self._motion = self.task.motion(ee, self._tip_prev, defl, self._defl_prev, self.dt)
+        self._defl = defl
+        if reset.any():
+            for key in self._last:
+                self._last[key][reset] = self._motion[key][reset] if key == "dist" else 0
+        return self.task.observe(q, qd, defl, rate)
+
+    def _reset_info(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        return {"dist": self._motion["dist"].copy(), "target": self._target.copy()}
+
+    def _advance(self, sel: np.ndarray | None) -> None:
+        from simgap.envs.crane_assembly_v0 import wall_force
+
+        b = self.batch
+        b.step(sel, nstep=self.frame_skip, stage=mujoco.mjtStage.mjSTAGE_NONE)
+        self._force[:] = 0.0
+        stepped = np.arange(self.num_envs) if sel is None else sel
+        for i in stepped[self._ncon[stepped] > 0]:  # only envs touching something
+            data = b.get_data(int(i), self._contact_data)  # the env's whole MjData
+            self._force[i] = wall_force(self.model, data, *self._geoms)
+        b.forward(sel, stage=mujoco.mjtStage.mjSTAGE_POS)
+
+    def _task_step(self, obs: np.ndarray, a: np.ndarray, ee: np.ndarray, stepped: np.ndarray
+                   ) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
+        motion = self._motion
+        force = self._force.copy()
+        contact = force > 0.0
+        dist, sway, tip_speed = motion["dist"], motion["sway"], motion["tip_speed"]
+        reward, info = self.task.reward(dist, a, sway, contact)
+        nonfinite = ~(np.isfinite(reward) & np.isfinite(obs).all(axis=1))
+        ok = stepped & ~nonfinite
+        self._tip_prev[ok] = ee[ok]
+        self._defl_prev[ok] = self._defl[ok]
+        self._hold = np.where(ok, self.task.update_hold(self._hold, dist, tip_speed, contact),
+                              self._hold)
+        info.update(dist=dist, sway=sway, tip_speed=tip_speed,
+                    deflection=motion["deflection"], contact=contact, contact_force=force,
+                    is_success=self.task.is_success(self._hold), target=self._target.copy())
+        for key, last in self._last.items():
+            last[ok] = info[key][ok]
+        return reward, info, nonfinite
+
+    def _unstable_step(self, a: np.ndarray, bad: np.ndarray
+                       ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        last = {k: v.copy() for k, v in self._last.items()}
+        reward, info = self.task.reward(last["dist"], a, last["sway"], last["contact"])
+        info.update(last, is_success=np.zeros(self.num_envs, dtype=bool),
+                    target=self._target.copy())
+        return reward, info
+
+
 def make_reach_vec(num_envs: int = 1, **kwargs: Any) -> gym.vector.VectorEnv:
     """Vector entry point of ``simgap/Arm6Reach-v0`` (see :class:`Arm6ReachVectorEnv`)."""
     return Arm6ReachVectorEnv(num_envs=num_envs, **kwargs)
@@ -504,3 +650,8 @@ def make_reach_vec(num_envs: int = 1, **kwargs: Any) -> gym.vector.VectorEnv:
 def make_track_vec(num_envs: int = 1, **kwargs: Any) -> gym.vector.VectorEnv:
     """Vector entry point of ``simgap/Arm6Track-v0`` (see :class:`Arm6TrackVectorEnv`)."""
     return Arm6TrackVectorEnv(num_envs=num_envs, **kwargs)
+
+
+def make_crane_vec(num_envs: int = 1, **kwargs: Any) -> gym.vector.VectorEnv:
+    """Vector entry point of ``simgap/CraneAssembly-v0`` (see :class:`CraneAssemblyVectorEnv`)."""
+    return CraneAssemblyVectorEnv(num_envs=num_envs, **kwargs)

@@ -259,8 +259,8 @@ def test_rgb_array_render_shows_the_scene():
 
 
 def test_make_vec_is_a_sync_vector_env_matching_single_envs():
-    """``gym.make_vec`` gives a SyncVectorEnv whose envs match single envs seeded s + i."""
-    vec = gym.make_vec(ENV_ID, num_envs=2, wind=True)
+    """``make_vec(..., vectorization_mode="sync")`` runs wind; its envs match single envs s + i."""
+    vec = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="sync", wind=True)
     assert isinstance(vec, gym.vector.SyncVectorEnv)
     obs, _ = vec.reset(seed=5)
     actions = np.array([[0.1, 0.4, 0.0], [-0.1, 0.5, 0.2]])

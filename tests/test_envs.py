@@ -75,7 +75,7 @@ def test_make_after_import_simgap():
 def test_vector_entry_points_are_registered():
     """Each id with a batched env names a vector entry point in ``simgap.envs.vector``."""
     for spec in ENV_SPECS:
-        if spec.vector_entry_point is None:  # CraneAssembly: make_vec's sync default
+        if spec.vector_entry_point is None:  # an id without a batched env: sync default
             continue
         assert gym.spec(spec.id).vector_entry_point.startswith("simgap.envs.vector:")
 
