@@ -101,6 +101,9 @@ class ReachOCP:
     Args:
         robot: the robot (every joint must be actuated).
         config: OCP settings; ``None`` for :class:`OCPConfig` defaults.
+        extra_force: optional ``Function(q, qd) -> (n,)``: a generalised force (N m / N,
+            ``joint_names`` order) added to the actuator forces in the dynamics, e.g. an
+            identified joint friction (:mod:`simgap.mpc.identified`); ``None``: none.
 
     Attributes:
         nx, nu, n_w, n_g, n_p: sizes of state, control, decision vector, constraints
@@ -111,9 +114,11 @@ class ReachOCP:
 
     """
 
-    def __init__(self, robot: Robot, config: OCPConfig | None = None) -> None:
+    def __init__(self, robot: Robot, config: OCPConfig | None = None,
+                 extra_force: ca.Function | None = None) -> None:
         self.robot = robot
         self.config = config or OCPConfig()
+        self.extra_force = extra_force
         chain = robot.chain
         if len(chain.actuated) != len(chain.joints):
             raise ValueError("ReachOCP needs every joint actuated (no elastic joints)")
@@ -134,7 +139,10 @@ class ReachOCP:
     def _make_ode(self, fd: ca.Function) -> ca.Function:
         x, a = ca.SX.sym("x", self.nx), ca.SX.sym("a", self.nu)
         q, qd = x[: self.n], x[self.n:]
-        xdot = ca.vertcat(qd, fd(q, qd, ca.DM(self.effort) * a))
+        u = ca.DM(self.effort) * a
+        if self.extra_force is not None:
+            u = u + self.extra_force(q, qd)
+        xdot = ca.vertcat(qd, fd(q, qd, u))
         opts: dict = {"cse": True}
         if self.config.nested_step and self.config.full_jacobian:
             opts["jac_penalty"] = 0  # one cse-reduced Jacobian per ODE call in the MX graph

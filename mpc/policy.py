@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+import casadi as ca
 import gymnasium as gym
 import numpy as np
 
@@ -35,6 +36,8 @@ class MPCPolicy:
         max_ref_distance: reference governor, m: each reference point handed to the OCP
             is pulled to within this distance of the current gripper position (a target
             far beyond one horizon's reach makes the cold Gauss-Newton SQP fail).
+        extra_force: passed to :class:`ReachOCP` (a generalised force ``Function(q, qd)``
+            added to the model's dynamics); ``None``: the plain analytic model.
 
     """
 
@@ -48,6 +51,7 @@ class MPCPolicy:
         reference: Callable[[np.ndarray], np.ndarray] | None = None,
         cache_dir: str | None = None,
         max_ref_distance: float = 0.4,
+        extra_force: ca.Function | None = None,
     ) -> None:
         config = config or OCPConfig(interval=2 * dt)
         hold = round(config.interval / dt)
@@ -64,7 +68,7 @@ class MPCPolicy:
         self.robot, self.dt, self.hold = robot, float(dt), hold
         self.obs_slices = dict(obs_slices)
         self.reference = reference
-        self.ocp = ReachOCP(robot, config)
+        self.ocp = ReachOCP(robot, config, extra_force)
         self.solver = OCPSolver(self.ocp, solver, cache_dir)
         self.times_s: list[float] = []  # every solve since construction
         self.iterations: list[int] = []
