@@ -36,6 +36,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     c.add_argument("--workers", type=int, default=1, help="cases run in parallel processes")
     c.set_defaults(func=_check)
 
+    from simgap.sim2real import downstream
+
+    w = subparsers.add_parser("sim2real-downstream",
+                              help="MPC on a plant with the nominal vs the identified model")
+    downstream.add_arguments(w)
+    w.set_defaults(func=downstream.run)
+
 
 def _record(args: argparse.Namespace) -> int:
     from simgap.sim2real.dataset import save

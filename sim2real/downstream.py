@@ -180,16 +180,17 @@ def _markdown(rows: Sequence[dict[str, Any]], command: str, env_id: str, episode
     return "\n".join(lines)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the downstream table and write ``downstream.csv`` and ``.md`` under ``--out``."""
-    p = argparse.ArgumentParser(prog="python -m simgap.sim2real.downstream",
-                                description=__doc__.splitlines()[0])
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``simgap sim2real-downstream`` / ``python -m simgap.sim2real.downstream``."""
     p.add_argument("specs", nargs="*", default=list(DEFAULT_SPECS), help="hidden effect SPECs")
     p.add_argument("--env", default="simgap/Arm6Track-v0")
     p.add_argument("--episodes", type=int, default=3)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="results/sim2real")
-    args = p.parse_args(argv)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the downstream table and write ``downstream.csv`` and ``.md`` under ``--out``."""
     warnings.filterwarnings("ignore", category=FutureWarning)
     rows = []
     for spec in args.specs:
@@ -203,12 +204,20 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"nominal {r['err_nominal_mm']:.3f}, identified {r['err_identified_mm']:.3f}, "
               f"true {r['err_true_mm']:.3f} ({r['cpu_s']:.0f} s CPU)", flush=True)
     out = Path(args.out)
-    command = "python -m simgap.sim2real.downstream " + " ".join(
-        sys.argv[1:] if argv is None else argv)
+    command = (f"simgap sim2real-downstream {' '.join(args.specs)} --env {args.env} "
+               f"--episodes {args.episodes} --seed {args.seed} --out {args.out}")
     write_text_atomic(out / "downstream.csv", _csv(rows))
     write_text_atomic(out / "downstream.md",
-                      _markdown(rows, command.strip(), args.env, args.episodes, args.seed))
+                      _markdown(rows, command, args.env, args.episodes, args.seed))
     return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m simgap.sim2real.downstream``."""
+    p = argparse.ArgumentParser(prog="python -m simgap.sim2real.downstream",
+                                description=__doc__.splitlines()[0])
+    add_arguments(p)
+    return run(p.parse_args(argv))
 
 
 if __name__ == "__main__":
