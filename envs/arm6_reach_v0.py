@@ -11,13 +11,12 @@ import gymnasium as gym
 import numpy as np
 
 from simgap.envs.base import (
+    EffortTerms,
     SimgapEnv,
-    ctrl_cost,
     frame_position,
     make_config,
     shrink_ranges,
     sq_norm,
-    vel_cost,
 )
 from simgap.models.effects.base import Effect
 from simgap.models.registry import load_robot
@@ -64,7 +63,7 @@ class ReachConfig:
             raise ValueError(f"home must be finite, got {self.home}")
 
 
-class ReachTask:
+class ReachTask(EffortTerms):
     """Arm6Reach's per-task math, on arrays with any leading batch shape.
 
     The single env and the batched vector env both use these methods, so the task is
@@ -123,14 +122,6 @@ class ReachTask:
     def reward_dist(self, dist: np.ndarray) -> np.ndarray:
         """``-w_dist * dist`` (dist in m)."""
         return -self.config.w_dist * dist
-
-    def reward_ctrl(self, action: np.ndarray) -> np.ndarray:
-        """``-w_ctrl * |a|^2`` of the clipped normalised action."""
-        return -self.config.w_ctrl * ctrl_cost(action)
-
-    def reward_vel(self, qd: np.ndarray) -> np.ndarray:
-        """``-w_vel * |qd|^2 / nu``."""
-        return -self.config.w_vel * vel_cost(qd)
 
     def reward_success(self, dist: np.ndarray) -> np.ndarray:
         """``w_success * [dist < success_tol]``."""

@@ -11,13 +11,12 @@ import gymnasium as gym
 import numpy as np
 
 from simgap.envs.base import (
+    EffortTerms,
     SimgapEnv,
-    ctrl_cost,
     frame_position,
     make_config,
     shrink_ranges,
     sq_norm,
-    vel_cost,
 )
 from simgap.models.arm6 import paper
 from simgap.models.effects.base import Effect
@@ -105,7 +104,7 @@ def paper_joint_path(
     return np.clip(q, low, high)
 
 
-class TrackTask:
+class TrackTask(EffortTerms):
     """Arm6Track's per-task math, on arrays with a leading batch dim.
 
     Shared by the single env and the batched vector env. ``error`` is ``(...)`` in m,
@@ -206,14 +205,6 @@ class TrackTask:
     def reward_track(self, error: np.ndarray) -> np.ndarray:
         """``-w_track * error`` (error in m)."""
         return -self.config.w_track * error
-
-    def reward_ctrl(self, action: np.ndarray) -> np.ndarray:
-        """``-w_ctrl * |a|^2`` of the clipped normalised action."""
-        return -self.config.w_ctrl * ctrl_cost(action)
-
-    def reward_vel(self, qd: np.ndarray) -> np.ndarray:
-        """``-w_vel * |qd|^2 / nu``."""
-        return -self.config.w_vel * vel_cost(qd)
 
     def reward(
         self, error: np.ndarray, action: np.ndarray, qd: np.ndarray

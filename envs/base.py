@@ -67,6 +67,20 @@ def shrink_ranges(low: np.ndarray, high: np.ndarray, scale: float) -> tuple[np.n
     return mid - half, mid + half
 
 
+class EffortTerms:
+    """Effort reward terms shared by the arm6 tasks (``self.config`` has ``w_ctrl``, ``w_vel``)."""
+
+    config: Any
+
+    def reward_ctrl(self, action: np.ndarray) -> np.ndarray:
+        """``-w_ctrl * |a|^2`` of the clipped normalised action."""
+        return -self.config.w_ctrl * ctrl_cost(action)
+
+    def reward_vel(self, qd: np.ndarray) -> np.ndarray:
+        """``-w_vel * |qd|^2 / nu``."""
+        return -self.config.w_vel * vel_cost(qd)
+
+
 def sq_norm(x: np.ndarray) -> np.ndarray:
     """Squared Euclidean norm over the last axis, ``(..., n) -> (...)``."""
     return np.vecdot(x, x)
