@@ -246,7 +246,7 @@ class CraneAssemblyEnv(SimgapEnv):
     env's gusty wind (mean ``wind_speed`` = 10 m/s across the boom at the mounting pose,
     Dryden turbulence of intensity ``wind_turbulence`` at ``wind_height``), as quadratic
     drag on the boom and on the element (modelled by its outline capsule, radius 0.75 m,
-    2.5 m long: orientation-averaged plate drag, 1.6 U^2 N). Physics: MuJoCo, implicitfast,
+    2.5 m long: orientation-averaged plate drag, 1.6 U^2 N). Physics: MuJoCo, RK4 (pcd >= 1),
     timestep 0.002 s; each step applies the action for ``frame_skip`` = 10 timesteps, so
     ``dt`` = 0.002 * frame_skip = 0.02 s (50 Hz). ``render()`` (``render_mode="rgb_array"``)
     returns a 480 x 640 image with the target drawn as a green sphere.
