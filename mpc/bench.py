@@ -37,7 +37,6 @@ def collect_states(env_id: str, policy: MPCPolicy, episodes: int, seed: int,
     """Run ``policy`` in closed loop; every ``stride``-th solve, record its inputs."""
     records: list[dict[str, np.ndarray | None]] = []
     env = gym.make(env_id)
-    ocp = policy.ocp
     solves = 0
     try:
         for k in range(episodes):
@@ -47,16 +46,12 @@ def collect_states(env_id: str, policy: MPCPolicy, episodes: int, seed: int,
             while not done:
                 if policy._k % policy.hold == 0:
                     if solves % stride == 0:
-                        warm = policy._w is not None
+                        w0, lam_x0, lam_g0 = policy.warm_start()
                         records.append({
                             "x0": np.concatenate((obs[policy.obs_slices["q"]],
                                                   obs[policy.obs_slices["qd"]])),
                             "ref": policy._refs(obs),
-                            "w0": ocp.shift(policy._w) if warm else None,
-                            "lam_x0": (ocp.shift_duals(policy._lam_x, ocp.x_index(1).start)
-                                       if warm else None),
-                            "lam_g0": (ocp.shift_duals(policy._lam_g, ocp.n_g // ocp.config.horizon)
-                                       if warm else None),
+                            "w0": w0, "lam_x0": lam_x0, "lam_g0": lam_g0,
                         })
                     solves += 1
                 obs, _, terminated, truncated, _ = env.step(policy.act(obs))

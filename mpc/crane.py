@@ -38,6 +38,7 @@ import numpy as np
 
 from simgap.models.crane.robot import CraneRobot
 from simgap.models.rnea import build_recursive
+from simgap.mpc.shooting import ShootingOCP, rk4_interval
 
 
 @dataclass(frozen=True)
@@ -86,8 +87,8 @@ class CraneOCPConfig:
                 raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
 
 
-class CraneOCP:
-    """The NLP of one crane MPC solve (duck-typed to :class:`~simgap.mpc.solvers.OCPSolver`).
+class CraneOCP(ShootingOCP):
+    """The NLP of one crane MPC solve (the shooting layout is :class:`ShootingOCP`'s).
 
     Args:
         robot: ``load_robot("crane", pcd=k)`` (k-PCD model; not the flexible beam).
@@ -97,7 +98,8 @@ class CraneOCP:
         n, n_act, n_el: joints of the model, drives (3), elastic joints (``2 k``).
         nx, nu, n_w, n_g, n_p: sizes of state, control, decision vector, constraints and
             parameters.
-        step: ``Function(x, a) -> x_next`` over one interval.
+        step: ``Function(x, a, force) -> x_next`` over one interval (RK4; ``force`` the
+            generalised disturbance force, N m / N).
         ee_position: ``Function(q) -> (3,)``, the model's tip in the world, m.
         lever: distance of each elastic joint's PCD to the tip, m (``n_el``,).
 
@@ -129,8 +131,17 @@ class CraneOCP:
                      else (np.arange(p.pcd) + 0.5) * p.link_length / max(p.pcd, 1))
         self.lever = np.repeat(p.link_length - positions[: p.pcd], 2)
         self._ode = self._make_ode()
-        self.step = self._make_rk4()
-        self._build()
+        self.step = rk4_interval(self._ode, self.config.interval, self.config.rk4_steps,
+                                 name="crane_step")
+        self._r_stage, self._r_term = self._residuals()
+        big_n, nu = self.config.horizon, self.nu
+        base = 3 * (big_n + 1)
+        p = ca.MX.sym("p", base + 3 + nu + self.n)
+        self._refs = [p[3 * k:3 * k + 3] for k in range(big_n + 1)]
+        self._offset = p[base:base + 3]
+        self._a_applied = p[base + 3:base + 3 + nu]
+        self._force = p[base + 3 + nu:]
+        self._build_shooting(p)
 
     # ---- building blocks -------------------------------------------------------------
     def _make_ode(self) -> ca.Function:
@@ -141,23 +152,6 @@ class CraneOCP:
         xdot = ca.vertcat(qd, self._fd(q, qd, tau))
         return ca.Function("crane_ode", [x, a, force], [xdot], ["x", "a", "force"], ["xdot"],
                            {"cse": True, "jac_penalty": 0})
-
-    def _make_rk4(self) -> ca.Function:
-        """RK4 over one interval as an MX graph of ODE calls (their code is generated once).
-
-        ``step(x, a, force)``: ``force`` the generalised disturbance force, N m / N.
-        """
-        x, a = ca.MX.sym("x", self.nx), ca.MX.sym("a", self.nu)
-        force = ca.MX.sym("force", self.n)
-        h = self.config.interval / self.config.rk4_steps
-        xk = x
-        for _ in range(self.config.rk4_steps):
-            k1 = self._ode(xk, a, force)
-            k2 = self._ode(xk + h / 2 * k1, a, force)
-            k3 = self._ode(xk + h / 2 * k2, a, force)
-            k4 = self._ode(xk + h * k3, a, force)
-            xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return ca.Function("crane_step", [x, a, force], [xk], ["x", "a", "force"], ["x_next"])
 
     def _residuals(self) -> tuple[ca.Function, ca.Function]:
         c, n, na = self.config, self.n, self.n_act
@@ -173,84 +167,20 @@ class CraneOCP:
                 ca.Function("crane_r_term", [x, ref, offset],
                             [np.sqrt(c.w_terminal) * state], opts))
 
-    def _build(self) -> None:
-        nx, nu, big_n = self.nx, self.nu, self.config.horizon
-        r_stage, r_term = self._residuals()
-        base = 3 * (big_n + 1)
-        p = ca.MX.sym("p", base + 3 + nu + self.n)
-        refs = [p[3 * k:3 * k + 3] for k in range(big_n + 1)]
-        offset = p[base:base + 3]
-        a_prev = p[base + 3:base + 3 + nu]
-        force = p[base + 3 + nu:]
-        w_parts, g_parts, r_parts = [], [], []
-        xk = ca.MX.sym("x_0", nx)
-        w_parts.append(xk)
-        for k in range(big_n):
-            ak = ca.MX.sym(f"a_{k}", nu)
-            w_parts.append(ak)
-            r_parts.append(r_stage(xk, ak, a_prev, refs[k], offset))
-            x_next = ca.MX.sym(f"x_{k + 1}", nx)
-            w_parts.append(x_next)
-            g_parts.append(x_next - self.step(xk, ak, force))
-            xk, a_prev = x_next, ak
-        r_parts.append(r_term(xk, refs[big_n], offset))
-        self.w, self.p = ca.vertcat(*w_parts), p
-        self.residual = ca.vertcat(*r_parts)
-        self.f = 0.5 * ca.sumsqr(self.residual)
-        self.g = ca.vertcat(*g_parts)
-        self.n_w, self.n_g, self.n_p = self.w.numel(), self.g.numel(), p.numel()
-        self.nz = 0
-        self._stage_len = nx + nu
-        joints = self.robot.chain.joints
-        self.joint_lo = np.array([j.range[0] for j in joints])
-        self.joint_hi = np.array([j.range[1] for j in joints])
-        x_lo = np.r_[self.joint_lo, np.full(self.n, -np.inf)]
-        x_hi = np.r_[self.joint_hi, np.full(self.n, np.inf)]
-        lbw, ubw = [x_lo], [x_hi]
-        for _ in range(big_n):
-            lbw += [-np.ones(nu), x_lo]
-            ubw += [np.ones(nu), x_hi]
-        self.lbw, self.ubw = np.concatenate(lbw), np.concatenate(ubw)
+    def _stage_residual(self, k: int, x: ca.MX, a: ca.MX, a_prev: ca.MX | None) -> ca.MX:
+        a_prev = self._a_applied if a_prev is None else a_prev
+        return self._r_stage(x, a, a_prev, self._refs[k], self._offset)
+
+    def _terminal_residual(self, x: ca.MX) -> ca.MX:
+        return self._r_term(x, self._refs[self.config.horizon], self._offset)
+
+    def _interval(self, x: ca.MX, a: ca.MX, z: ca.MX | None) -> tuple[list[ca.MX], ca.MX]:
+        return [], self.step(x, a, self._force)
+
+    def _next_state(self, x: np.ndarray, a: np.ndarray) -> np.ndarray:
+        return np.asarray(self.step(x, a, np.zeros(self.n))).ravel()
 
     # ---- NLP interface ---------------------------------------------------------------
-    def nlp(self) -> dict[str, ca.MX]:
-        """The NLP dict ``{x, p, f, g}`` for ``casadi.nlpsol``."""
-        return {"x": self.w, "p": self.p, "f": self.f, "g": self.g}
-
-    def gauss_newton_hessian(self, upper: bool = False) -> ca.Function:
-        """``hess_lag`` for nlpsol: ``lam_f (J_r^T J_r + reg I)``, constraint curvature dropped."""
-        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
-        jac = ca.jacobian(self.residual, self.w)
-        reg = ca.DM(ca.Sparsity.diag(self.n_w), self.config.gn_regularization)
-        hess = lam_f * (ca.mtimes(jac.T, jac) + reg)
-        hess = ca.triu(hess) if upper else hess
-        return ca.Function("nlp_hess_l", [self.w, self.p, lam_f, lam_g], [hess],
-                           ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
-
-    def x_index(self, k: int) -> slice:
-        """Rows of ``x_k`` in ``w``."""
-        return slice(k * self._stage_len, k * self._stage_len + self.nx)
-
-    def u_index(self, k: int) -> slice:
-        """Rows of ``a_k`` in ``w``."""
-        start = k * self._stage_len + self.nx
-        return slice(start, start + self.nu)
-
-    def bounds(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds on ``w`` with ``x_0`` fixed to ``x0`` (ranges widened to include ``q0``)."""
-        x0 = np.asarray(x0, dtype=float)
-        if x0.shape != (self.nx,) or not np.all(np.isfinite(x0)):
-            raise ValueError(f"x0 must be a finite ({self.nx},) state, got shape {x0.shape}")
-        lbw, ubw = self.lbw.copy(), self.ubw.copy()
-        q0 = x0[: self.n]
-        lo, hi = np.minimum(self.joint_lo, q0), np.maximum(self.joint_hi, q0)
-        for k in range(1, self.config.horizon + 1):
-            s = self.x_index(k)
-            lbw[s][: self.n], ubw[s][: self.n] = lo, hi
-        s0 = self.x_index(0)
-        lbw[s0], ubw[s0] = x0, x0
-        return lbw, ubw
-
     def parameters(self, refs: np.ndarray, offset: np.ndarray | None = None,
                    a_prev: np.ndarray | None = None, force: np.ndarray | None = None
                    ) -> np.ndarray:
@@ -263,12 +193,7 @@ class CraneOCP:
             force: generalised disturbance force on every joint, N m / N (default 0).
 
         """
-        refs = np.asarray(refs, dtype=float)
-        big_n = self.config.horizon
-        if refs.shape == (3,):
-            refs = np.tile(refs, (big_n + 1, 1))
-        if refs.shape != (big_n + 1, 3):
-            raise ValueError(f"refs must be (3,) or ({big_n + 1}, 3), got shape {refs.shape}")
+        refs = self._preview(refs, "refs")
         offset = np.zeros(3) if offset is None else np.asarray(offset, float)
         a_prev = np.zeros(self.nu) if a_prev is None else np.asarray(a_prev, float)
         force = np.zeros(self.n) if force is None else np.asarray(force, float)
@@ -301,43 +226,3 @@ class CraneOCP:
             tau = np.asarray(self._id(np.r_[q_act, qe], zero, zero)).ravel()[self.n_act:]
             qe = qe - tau / stiff
         return qe
-
-    def initial_guess(self, x0: np.ndarray) -> np.ndarray:
-        """A cold-start ``w``: every state at ``x0``'s positions at rest, inputs holding it."""
-        x0 = np.asarray(x0, dtype=float)
-        xs = np.r_[x0[: self.n], np.zeros(self.n)]
-        a_hold = self.hold_action(x0[: self.n])
-        w = np.zeros(self.n_w)
-        for k in range(self.config.horizon + 1):
-            w[self.x_index(k)] = x0 if k == 0 else xs
-            if k < self.config.horizon:
-                w[self.u_index(k)] = a_hold
-        return w
-
-    def shift(self, w: np.ndarray) -> np.ndarray:
-        """Warm start for the next solve: drop stage 0, repeat the last input at the end."""
-        w = np.asarray(w, dtype=float)
-        sl = self._stage_len
-        out = np.empty_like(w)
-        out[:-sl] = w[sl:]
-        last_x = w[self.x_index(self.config.horizon)]
-        last_a = w[self.u_index(self.config.horizon - 1)]
-        out[-sl:-self.nx] = last_a
-        out[-self.nx:] = np.asarray(self.step(last_x, last_a, np.zeros(self.n))).ravel()
-        return out
-
-    def shift_duals(self, lam: np.ndarray, per_stage: int) -> np.ndarray:
-        """Shift a multiplier vector by one stage of ``per_stage`` rows, repeating the tail."""
-        lam = np.asarray(lam, dtype=float)
-        out = np.empty_like(lam)
-        out[:-per_stage] = lam[per_stage:]
-        out[-per_stage:] = lam[-per_stage:]
-        return out
-
-    def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """States ``(N+1, nx)`` and inputs ``(N, nu)`` of a solution ``w``."""
-        w = np.asarray(w, dtype=float).ravel()
-        big_n = self.config.horizon
-        xs = np.stack([w[self.x_index(k)] for k in range(big_n + 1)])
-        us = np.stack([w[self.u_index(k)] for k in range(big_n)])
-        return xs, us

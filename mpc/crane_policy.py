@@ -42,6 +42,7 @@ from simgap.models.crane.robot import CraneRobot
 from simgap.models.registry import load_robot
 from simgap.mpc.crane import CraneOCP, CraneOCPConfig
 from simgap.mpc.solvers import OCPSolver, SolverSpec
+from simgap.mpc.warm_start import WarmStartedMPC
 
 Estimator = Literal["sensor", "model"]
 
@@ -52,8 +53,10 @@ Estimator = Literal["sensor", "model"]
 RIGID_CONFIG = CraneOCPConfig(w_rate=100.0)
 
 
-class CraneMPCPolicy:
+class CraneMPCPolicy(WarmStartedMPC):
     """NMPC that carries the element to the wall and damps the boom's sway.
+
+    Warm starts and solve statistics (``stats()``, ``times_s``) are :class:`WarmStartedMPC`'s.
 
     Args:
         robot: the MPC's model, ``load_robot("crane", pcd=k)``.
@@ -127,9 +130,7 @@ class CraneMPCPolicy:
         self.ocp = CraneOCP(robot, config)
         self.solver = OCPSolver(self.ocp, solver, cache_dir)
         self._deflection = _deflection_function(self.ocp) if self.ocp.n_el else None
-        self.times_s: list[float] = []
-        self.iterations: list[int] = []
-        self.failures_total = 0
+        self._init_statistics()
         self.reset()
 
     @classmethod
@@ -156,18 +157,12 @@ class CraneMPCPolicy:
     def reset(self, seed: int | None = None) -> None:
         """Forget the warm start, the estimates and the episode's statistics."""
         self._k = 0
-        self._w: np.ndarray | None = None
-        self._lam_x: np.ndarray | None = None
-        self._lam_g: np.ndarray | None = None
         self._action = np.zeros(self.ocp.nu)
         self._q_start: np.ndarray | None = None
         self._x_est: np.ndarray | None = None
         self._offset: np.ndarray | None = None
         self._force = np.zeros(self.ocp.n)
-        self._episode_times: list[float] = []
-        self._episode_iters: list[int] = []
-        self._episode_failures = 0
-        self._episode_unconverged = 0
+        self._reset_warm_start()
 
     def path(self, t: np.ndarray) -> np.ndarray:
         """Drive coordinates ``(len(t), 3)`` of the planned path at times ``t`` s since reset."""
@@ -251,39 +246,11 @@ class CraneMPCPolicy:
         t = self._k * self.dt + np.arange(ocp.config.horizon + 1) * ocp.config.interval
         a_prev = self._action if self._k else ocp.hold_action(x0[: ocp.n])
         p = ocp.parameters(self.reference(t), offset, a_prev, self._force)
-        warm = self._w is not None
-        res = self.solver.solve(
-            x0, p,
-            ocp.shift(self._w) if warm else None,
-            ocp.shift_duals(self._lam_x, ocp.x_index(1).start) if warm else None,
-            ocp.shift_duals(self._lam_g, ocp.n_g // ocp.config.horizon) if warm else None,
-        )
-        self.times_s.append(res.time_s)
-        self._episode_times.append(res.time_s)
-        self.iterations.append(res.iterations)
-        self._episode_iters.append(res.iterations)
-        self._episode_failures += res.failed
-        self.failures_total += res.failed
-        self._episode_unconverged += not res.success
-        if not res.failed:
-            self._w, self._lam_x, self._lam_g = res.w, res.lam_x, res.lam_g
-            return res.w[ocp.u_index(0)]
-        if warm:  # keep following the previous plan
-            self._w = ocp.shift(self._w)
-            return self._w[ocp.u_index(0)]
-        return ocp.hold_action(x0[: ocp.n])
+        return self._solve_warm(x0, p)
 
-    def stats(self) -> dict[str, Any]:
-        """Solve statistics of the current episode: median/p95 solve time (ms), failures."""
-        times = np.asarray(self._episode_times) * 1e3
-        return {
-            "solves": len(times),
-            "solve_ms_median": float(np.median(times)) if times.size else float("nan"),
-            "solve_ms_p95": float(np.percentile(times, 95)) if times.size else float("nan"),
-            "solve_iters_mean": float(np.mean(self._episode_iters)) if times.size else float("nan"),
-            "solve_failures": self._episode_failures,
-            "solve_unconverged": self._episode_unconverged,
-        }
+    def _fallback_action(self, x0: np.ndarray) -> np.ndarray:
+        """The input holding the model at rest (the first solve of an episode failed)."""
+        return self.ocp.hold_action(x0[: self.ocp.n])
 
 
 def _minjerk(s: np.ndarray) -> np.ndarray:

@@ -26,6 +26,7 @@ import numpy as np
 
 from simgap.models.rnea import build_recursive
 from simgap.models.robot import Robot
+from simgap.mpc.shooting import ShootingOCP, rk4_interval
 
 Integrator = Literal["rk4", "collocation"]
 DynamicsModel = Literal["rnea", "lagrange"]
@@ -95,8 +96,10 @@ class OCPConfig:
             raise ValueError("w_ctrl must be >= 0")
 
 
-class ReachOCP:
+class ReachOCP(ShootingOCP):
     """The NLP of one MPC solve, built once per robot and configuration.
+
+    The multiple-shooting layout, bounds and warm starts are :class:`ShootingOCP`'s.
 
     Args:
         robot: the robot (every joint must be actuated).
@@ -132,8 +135,14 @@ class ReachOCP:
         self.ee_position = self._ee  # Function(q) -> (3,), world, m
         self._inverse_dynamics = robot.analytic().inverse_dynamics
         self._ode = self._make_ode(fd)
-        self.step = self._make_rk4(self.config.rk4_steps, self.config.full_jacobian)
-        self._build()
+        c = self.config
+        self.step = rk4_interval(self._ode, c.interval, c.rk4_steps,
+                                 expand=not c.nested_step, full_jacobian=c.full_jacobian)
+        self._r_stage, self._r_term = self._residual_functions()
+        colloc = c.integrator == "collocation"
+        self._colloc = self._make_collocation() if colloc else None
+        self._ref = ca.MX.sym("ref", 3 * (c.horizon + 1))
+        self._build_shooting(self._ref, self.nx * c.collocation_degree if colloc else 0)
 
     # ---- building blocks -------------------------------------------------------------
     def _make_ode(self, fd: ca.Function) -> ca.Function:
@@ -147,29 +156,6 @@ class ReachOCP:
         if self.config.nested_step and self.config.full_jacobian:
             opts["jac_penalty"] = 0  # one cse-reduced Jacobian per ODE call in the MX graph
         return ca.Function("ode", [x, a], [xdot], ["x", "a"], ["xdot"], opts)
-
-    def _make_rk4(self, steps: int, full_jacobian: bool = True) -> ca.Function:
-        """``Function(x, a) -> x_next``: ``steps`` RK4 sub-steps over one interval.
-
-        With ``config.nested_step`` the step is an MX graph calling ``ode`` (its code and
-        derivatives are generated once); otherwise the ODE is inlined into one SX function.
-        """
-        sym = ca.MX.sym if self.config.nested_step else ca.SX.sym
-        x, a = sym("x", self.nx), sym("a", self.nu)
-        h = self.config.interval / steps
-        xk = x
-        for _ in range(steps):
-            k1 = self._ode(xk, a)
-            k2 = self._ode(xk + h / 2 * k1, a)
-            k3 = self._ode(xk + h / 2 * k2, a)
-            k4 = self._ode(xk + h * k3, a)
-            xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        if self.config.nested_step:
-            return ca.Function("step", [x, a], [xk], ["x", "a"], ["x_next"])
-        opts: dict = {"cse": True}
-        if full_jacobian:  # one cse-reduced Jacobian, cheaper than 18 forward sweeps
-            opts["jac_penalty"] = 0
-        return ca.Function("step", [x, a], [xk], ["x", "a"], ["x_next"], opts)
 
     def _make_collocation(self) -> ca.Function:
         """``Function(x, a, z) -> (defects, x_end)`` for Legendre collocation states ``z``."""
@@ -206,167 +192,24 @@ class ReachOCP:
         return (ca.Function("r_stage", [x, a, ref], [r_stage], opts),
                 ca.Function("r_term", [x, ref], [r_term], opts))
 
-    def _build(self) -> None:
-        c, nx, nu, big_n = self.config, self.nx, self.nu, self.config.horizon
-        r_stage, r_term = self._residual_functions()
-        colloc = self._make_collocation() if c.integrator == "collocation" else None
-        nz = nx * c.collocation_degree if colloc is not None else 0
-        self.nz = nz
-        ref = ca.MX.sym("ref", 3 * (big_n + 1))
-        w_parts, g_parts, r_parts = [], [], []
-        xs, us, zs = [], [], []
-        xk = ca.MX.sym("x_0", nx)
-        w_parts.append(xk)
-        xs.append(xk)
-        for k in range(big_n):
-            ak = ca.MX.sym(f"a_{k}", nu)
-            w_parts.append(ak)
-            us.append(ak)
-            r_parts.append(r_stage(xk, ak, ref[3 * k:3 * k + 3]))
-            if colloc is not None:
-                zk = ca.MX.sym(f"z_{k}", nz)
-                w_parts.append(zk)
-                zs.append(zk)
-                defects, x_end = colloc(xk, ak, zk)
-            else:
-                x_end = self.step(xk, ak)
-            x_next = ca.MX.sym(f"x_{k + 1}", nx)
-            w_parts.append(x_next)
-            xs.append(x_next)
-            if colloc is not None:
-                g_parts.append(defects)
-            g_parts.append(x_next - x_end)
-            xk = x_next
-        r_parts.append(r_term(xk, ref[3 * big_n:]))
-        self.w = ca.vertcat(*w_parts)
-        self.p = ref
-        self.residual = ca.vertcat(*r_parts)
-        self.f = 0.5 * ca.sumsqr(self.residual)
-        self.g = ca.vertcat(*g_parts)
-        self.n_w, self.n_g, self.n_p = self.w.numel(), self.g.numel(), ref.numel()
-        self._stage_len = nx + nu + nz
-        # Bounds: actions in [-1, 1], joint ranges on q_1..q_N, x_0 set per solve.
-        lo = np.array([j.range[0] for j in self.robot.chain.joints])
-        hi = np.array([j.range[1] for j in self.robot.chain.joints])
-        x_lo = np.r_[lo, np.full(self.n, -np.inf)]
-        x_hi = np.r_[hi, np.full(self.n, np.inf)]
-        lbw, ubw = [], []
-        for k in range(big_n + 1):
-            lbw.append(x_lo)
-            ubw.append(x_hi)
-            if k < big_n:
-                lbw.append(-np.ones(nu))
-                ubw.append(np.ones(nu))
-                lbw.append(np.full(nz, -np.inf))
-                ubw.append(np.full(nz, np.inf))
-        self.lbw, self.ubw = np.concatenate(lbw), np.concatenate(ubw)
-        self.joint_lo, self.joint_hi = lo, hi
+    def _stage_residual(self, k: int, x: ca.MX, a: ca.MX, a_prev: ca.MX | None) -> ca.MX:
+        return self._r_stage(x, a, self._ref[3 * k:3 * k + 3])
+
+    def _terminal_residual(self, x: ca.MX) -> ca.MX:
+        return self._r_term(x, self._ref[3 * self.config.horizon:])
+
+    def _interval(self, x: ca.MX, a: ca.MX, z: ca.MX | None) -> tuple[list[ca.MX], ca.MX]:
+        if self._colloc is None:
+            return [], self.step(x, a)
+        defects, x_end = self._colloc(x, a, z)
+        return [defects], x_end
+
+    def hold_action(self, q: np.ndarray) -> np.ndarray:
+        """Normalised torques holding the arm at rest at ``q`` against gravity, clipped."""
+        hold = np.asarray(self._inverse_dynamics(q, np.zeros(self.n), np.zeros(self.n))).ravel()
+        return np.clip(hold / self.effort, -1.0, 1.0)
 
     # ---- NLP interface ---------------------------------------------------------------
-    def nlp(self) -> dict[str, ca.MX]:
-        """The NLP dict ``{x, p, f, g}`` for ``casadi.nlpsol``."""
-        return {"x": self.w, "p": self.p, "f": self.f, "g": self.g}
-
-    def gauss_newton_hessian(self, upper: bool = False) -> ca.Function:
-        """``hess_lag`` for nlpsol: ``lam_f J_r^T J_r``, constraint curvature dropped.
-
-        Args:
-            upper: return only the upper triangle (IPOPT and FATROP want it; sqpmethod
-                wants the full symmetric matrix).
-
-        """
-        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
-        jac = ca.jacobian(self.residual, self.w)
-        # A tiny Levenberg-Marquardt term keeps the QP strictly convex (q5, q6 do not
-        # move the gripper, so their positions have no cost of their own).
-        reg = ca.DM(ca.Sparsity.diag(self.n_w), self.config.gn_regularization)
-        hess = lam_f * (ca.mtimes(jac.T, jac) + reg)
-        hess = ca.triu(hess) if upper else hess
-        return ca.Function("nlp_hess_l", [self.w, self.p, lam_f, lam_g], [hess],
-                           ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
-
-    def x_index(self, k: int) -> slice:
-        """Rows of ``x_k`` in ``w``."""
-        return slice(k * self._stage_len, k * self._stage_len + self.nx)
-
-    def u_index(self, k: int) -> slice:
-        """Rows of ``a_k`` in ``w``."""
-        start = k * self._stage_len + self.nx
-        return slice(start, start + self.nu)
-
-    def bounds(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds on ``w`` with ``x_0`` fixed to ``x0``.
-
-        A measured position slightly outside a joint range (MuJoCo's soft limits allow
-        it) widens that range to include it, so the problem stays feasible.
-        """
-        x0 = np.asarray(x0, dtype=float)
-        if x0.shape != (self.nx,) or not np.all(np.isfinite(x0)):
-            raise ValueError(f"x0 must be a finite ({self.nx},) state, got {x0!r}")
-        lbw, ubw = self.lbw.copy(), self.ubw.copy()
-        q0 = x0[: self.n]
-        lo, hi = np.minimum(self.joint_lo, q0), np.maximum(self.joint_hi, q0)
-        for k in range(1, self.config.horizon + 1):
-            s = self.x_index(k)
-            lbw[s][: self.n], ubw[s][: self.n] = lo, hi
-        s0 = self.x_index(0)
-        lbw[s0], ubw[s0] = x0, x0
-        return lbw, ubw
-
     def reference(self, refs: np.ndarray) -> np.ndarray:
         """The parameter vector for a (3,) target or an (N+1, 3) reference preview."""
-        refs = np.asarray(refs, dtype=float)
-        big_n = self.config.horizon
-        if refs.shape == (3,):
-            refs = np.tile(refs, (big_n + 1, 1))
-        if refs.shape != (big_n + 1, 3) or not np.all(np.isfinite(refs)):
-            raise ValueError(f"reference must be (3,) or ({big_n + 1}, 3) and finite, "
-                             f"got shape {refs.shape}")
-        return refs.reshape(-1)
-
-    def initial_guess(self, x0: np.ndarray) -> np.ndarray:
-        """A cold-start ``w``: every state at ``q0`` at rest, actions holding it against gravity."""
-        x0 = np.asarray(x0, dtype=float)
-        q0 = x0[: self.n]
-        hold = np.asarray(self._inverse_dynamics(q0, np.zeros(self.n), np.zeros(self.n))).ravel()
-        a_hold = np.clip(hold / self.effort, -1.0, 1.0)
-        xs = np.r_[q0, np.zeros(self.n)]
-        w = np.zeros(self.n_w)
-        for k in range(self.config.horizon + 1):
-            w[self.x_index(k)] = x0 if k == 0 else xs
-            if k < self.config.horizon:
-                w[self.u_index(k)] = a_hold
-                if self.nz:
-                    s = self.u_index(k).stop
-                    w[s:s + self.nz] = np.tile(xs, self.config.collocation_degree)
-        return w
-
-    def shift(self, w: np.ndarray) -> np.ndarray:
-        """Warm start for the next solve: drop stage 0, repeat the last action at the end."""
-        w = np.asarray(w, dtype=float)
-        sl, nu = self._stage_len, self.nu
-        out = np.empty_like(w)
-        out[:-sl] = w[sl:]
-        last_x = w[self.x_index(self.config.horizon)]
-        last_a = w[self.u_index(self.config.horizon - 1)]
-        tail = out[-sl:]  # a_{N-1}, z_{N-1}, x_N of the shifted plan
-        tail[:nu] = last_a
-        tail[nu:nu + self.nz] = np.tile(last_x, self.config.collocation_degree if self.nz else 0)
-        tail[nu + self.nz:] = np.asarray(self.step(last_x, last_a)).ravel()
-        return out
-
-    def shift_duals(self, lam: np.ndarray, per_stage: int) -> np.ndarray:
-        """Shift a multiplier vector by one stage of ``per_stage`` rows, repeating the tail."""
-        lam = np.asarray(lam, dtype=float)
-        out = np.empty_like(lam)
-        out[:-per_stage] = lam[per_stage:]
-        out[-per_stage:] = lam[-per_stage:]
-        return out
-
-    def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """States ``(N+1, nx)`` and actions ``(N, nu)`` of a solution ``w``."""
-        w = np.asarray(w, dtype=float).ravel()
-        big_n = self.config.horizon
-        xs = np.stack([w[self.x_index(k)] for k in range(big_n + 1)])
-        us = np.stack([w[self.u_index(k)] for k in range(big_n)])
-        return xs, us
+        return self._preview(refs, "reference").reshape(-1)

@@ -18,10 +18,13 @@ import numpy as np
 from simgap.models.robot import Robot
 from simgap.mpc.ocp import OCPConfig, ReachOCP
 from simgap.mpc.solvers import OCPSolver, SolverSpec
+from simgap.mpc.warm_start import WarmStartedMPC
 
 
-class MPCPolicy:
+class MPCPolicy(WarmStartedMPC):
     """Nonlinear MPC that drives the gripper to a target or along a previewed reference.
+
+    Warm starts and solve statistics (``stats()``, ``times_s``) are :class:`WarmStartedMPC`'s.
 
     Args:
         robot: the robot (the analytic model is built from it).
@@ -70,9 +73,7 @@ class MPCPolicy:
         self.reference = reference
         self.ocp = ReachOCP(robot, config, extra_force)
         self.solver = OCPSolver(self.ocp, solver, cache_dir)
-        self.times_s: list[float] = []  # every solve since construction
-        self.iterations: list[int] = []
-        self.failures_total = 0
+        self._init_statistics()
         self.reset()
 
     @classmethod
@@ -93,14 +94,8 @@ class MPCPolicy:
     def reset(self, seed: int | None = None) -> None:
         """Forget the warm start and the episode's statistics (the MPC is deterministic)."""
         self._k = 0
-        self._w: np.ndarray | None = None
-        self._lam_x: np.ndarray | None = None
-        self._lam_g: np.ndarray | None = None
         self._action = np.zeros(self.ocp.nu)
-        self._episode_times: list[float] = []
-        self._episode_iters: list[int] = []
-        self._episode_failures = 0
-        self._episode_unconverged = 0
+        self._reset_warm_start()
 
     def _refs(self, obs: np.ndarray) -> np.ndarray:
         """Reference points ``(N+1, 3)`` for the OCP, after the reference governor."""
@@ -126,42 +121,5 @@ class MPCPolicy:
 
     def _solve(self, obs: np.ndarray) -> np.ndarray:
         x0 = np.concatenate((obs[self.obs_slices["q"]], obs[self.obs_slices["qd"]]))
-        ocp = self.ocp
-        warm = self._w is not None
-        res = self.solver.solve(
-            x0, self._refs(obs),
-            ocp.shift(self._w) if warm else None,
-            ocp.shift_duals(self._lam_x, ocp.x_index(1).start) if warm else None,
-            ocp.shift_duals(self._lam_g, ocp.n_g // ocp.config.horizon) if warm else None,
-        )
-        self.times_s.append(res.time_s)
-        self._episode_times.append(res.time_s)
-        self.iterations.append(res.iterations)
-        self._episode_iters.append(res.iterations)
-        ok = not res.failed
-        self._episode_failures += res.failed
-        self.failures_total += res.failed
-        self._episode_unconverged += not res.success
-        if ok:
-            self._w, self._lam_x, self._lam_g = res.w, res.lam_x, res.lam_g
-            return res.w[ocp.u_index(0)]
-        if warm:  # keep following the previous plan
-            self._w = ocp.shift(self._w)
-            return self._w[ocp.u_index(0)]
-        return np.zeros(ocp.nu)
+        return self._solve_warm(x0, self._refs(obs))
 
-    def stats(self) -> dict[str, Any]:
-        """Solve statistics of the current episode: median/p95 solve time (ms), failures.
-
-        ``solve_failures`` counts solves without a usable solution; ``solve_unconverged``
-        counts solves that stopped short of the tolerance (iteration limit included).
-        """
-        times = np.asarray(self._episode_times) * 1e3
-        return {
-            "solves": len(times),
-            "solve_ms_median": float(np.median(times)) if times.size else float("nan"),
-            "solve_ms_p95": float(np.percentile(times, 95)) if times.size else float("nan"),
-            "solve_iters_mean": float(np.mean(self._episode_iters)) if times.size else float("nan"),
-            "solve_failures": self._episode_failures,
-            "solve_unconverged": self._episode_unconverged,
-        }

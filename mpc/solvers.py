@@ -1,4 +1,4 @@
-"""Solver presets for :class:`~simgap.mpc.ocp.ReachOCP` and the code-generation cache.
+"""Solver presets for a :class:`~simgap.mpc.shooting.ShootingOCP` and the code-generation cache.
 
 Presets (``SOLVERS``):
 
@@ -29,7 +29,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from simgap.mpc.ocp import ReachOCP
+from simgap.mpc.shooting import ShootingOCP
 
 SOLVERS = ("ipopt", "sqp", "fatrop")
 
@@ -181,7 +181,7 @@ class OCPSolver:
 
     """
 
-    def __init__(self, ocp: ReachOCP, solver: str | SolverSpec = "sqp",
+    def __init__(self, ocp: ShootingOCP, solver: str | SolverSpec = "sqp",
                  cache_dir: Path | str | None = None) -> None:
         self.ocp = ocp
         self.spec = preset(solver) if isinstance(solver, str) else solver
