@@ -257,7 +257,7 @@ def test_resolve_turns_env_arguments_into_effects(robot):
     assert out[2].speed == 3.0 and out[1].bias == 0.1
     assert resolve(robot) == ()
     assert resolve(robot, ["none"]) == (Effect(),)
-    for kwargs in ({"wind": "strong"}, {"wind": -1.0}, {"wind": True}, {"contact": 3},
+    for kwargs in ({"wind": "strong"}, {"wind": -1.0}, {"wind": False}, {"contact": 3},
                    {"effects": ["gravity"]}, {"effects": "payload"}):
         with pytest.raises(ValueError):
             resolve(robot, **kwargs)

@@ -162,3 +162,17 @@ def test_bad_wind_parameters_raise(robot, kwargs):
     """Negative or non-finite magnitudes, or a location other than world, raise ValueError."""
     with pytest.raises(ValueError):
         Plant(robot, [Wind(**kwargs)])
+
+
+def test_wind_true_is_the_default_wind():
+    """``wind=True`` resolves to ``Wind()`` (5 m/s, turbulence 0.2); ``False`` is rejected."""
+    import pytest
+
+    import simgap
+    from simgap.models.effects.registry import resolve
+    from simgap.models.effects.wind import Wind
+
+    robot = simgap.load_robot("arm6")
+    assert resolve(robot, wind=True) == (Wind(),)
+    with pytest.raises(ValueError, match="wind"):
+        resolve(robot, wind=False)

@@ -49,11 +49,13 @@ def make_effect(effect: str | Effect, robot: Robot | None = None) -> Effect:
 def _wind(wind: Any) -> Wind | None:
     if wind is None or isinstance(wind, Wind):
         return wind
+    if wind is True:  # the default wind (an env may define its own before calling resolve)
+        return Wind()
     if isinstance(wind, int | float) and not isinstance(wind, bool):
         if not wind >= 0:
             raise ValueError(f"wind speed must be a finite number >= 0 m/s, got {wind}")
         return Wind(speed=float(wind))
-    raise ValueError(f"wind must be None, a mean speed in m/s or a Wind object, got {wind!r}")
+    raise ValueError(f"wind must be None, True, a mean speed in m/s or a Wind object, got {wind!r}")
 
 
 def _contact(contact: Any) -> Contact | None:
@@ -77,7 +79,8 @@ def resolve(
     Args:
         robot: the robot the effects must fit.
         effects: effect names (default parameters), SPEC strings or effect objects.
-        wind: ``None`` (off), a mean wind speed (m/s, default turbulence) or a :class:`Wind`.
+        wind: ``None`` (off), ``True`` (``Wind()``: 5 m/s, turbulence 0.2), a mean wind
+            speed (m/s, default turbulence) or a :class:`Wind`.
         contact: ``None`` (off), ``True`` (default pushes) or a :class:`Contact`.
 
     Raises:
