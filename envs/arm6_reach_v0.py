@@ -79,10 +79,7 @@ class ReachTask(EffortTerms):
     def __init__(self, robot: Robot, config: ReachConfig) -> None:
         self.robot = robot
         self.config = config
-        joints = robot.chain.actuated
-        low = np.array([j.range[0] for j in joints])
-        high = np.array([j.range[1] for j in joints])
-        self.q_low, self.q_high = low, high
+        self.q_low, self.q_high = low, high = robot.joint_range
         self.target_low, self.target_high = shrink_ranges(low, high, config.target_range_scale)
         self.home = np.asarray(config.home, dtype=float)
         if self.home.shape != low.shape:
@@ -90,7 +87,7 @@ class ReachTask(EffortTerms):
         if np.any(self.home < low) or np.any(self.home > high):
             raise ValueError(f"home {config.home} lies outside the joint ranges")
         names = robot.chain.joint_names
-        self._actuated_idx = np.array([names.index(j.name) for j in joints])
+        self._actuated_idx = np.array([names.index(n) for n in robot.joint_names])
 
     def sample_start(self, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Start states ``q, qd`` of shape ``(n, nu)``: home plus uniform noise, zero speed."""

@@ -119,9 +119,7 @@ class TrackTask(EffortTerms):
     def __init__(self, robot: Robot, config: TrackConfig) -> None:
         self.robot = robot
         self.config = config
-        joints = robot.chain.actuated
-        self.q_low = np.array([j.range[0] for j in joints])
-        self.q_high = np.array([j.range[1] for j in joints])
+        self.q_low, self.q_high = robot.joint_range
         self.centre_low = np.maximum(np.asarray(config.centre_low, float), self.q_low)
         self.centre_high = np.minimum(np.asarray(config.centre_high, float), self.q_high)
         if self.centre_low.shape != self.q_low.shape or self.centre_high.shape != self.q_low.shape:
@@ -132,7 +130,7 @@ class TrackTask(EffortTerms):
         self.omega = 2.0 * math.pi / config.path_period
         self.offsets = np.array((0.0, *config.preview))
         names = robot.chain.joint_names
-        self._actuated_idx = np.array([names.index(j.name) for j in joints])
+        self._actuated_idx = np.array([names.index(n) for n in robot.joint_names])
 
     def _fk(self, q: np.ndarray) -> np.ndarray:
         full = np.zeros(q.shape[:-1] + (len(self.robot.chain.joint_names),))

@@ -100,15 +100,13 @@ class CraneTask:
     def __init__(self, robot: Robot, config: AssemblyConfig) -> None:
         self.robot = robot
         self.config = config
-        joints = robot.chain.actuated
-        self.q_low = np.array([j.range[0] for j in joints])
-        self.q_high = np.array([j.range[1] for j in joints])
+        self.q_low, self.q_high = robot.joint_range
         for name in ("pick_q", "mount_q"):
             q = np.asarray(getattr(config, name), float)
             if np.any(q < self.q_low) or np.any(q > self.q_high):
                 raise ValueError(f"{name} {getattr(config, name)} lies outside the joint ranges")
         names = robot.chain.joint_names
-        self._actuated = np.array([names.index(j.name) for j in joints])
+        self._actuated = np.array([names.index(n) for n in robot.joint_names])
         self._nq = len(names)
         self.pick_q = np.asarray(config.pick_q, float)
         self.mount_q = np.asarray(config.mount_q, float)

@@ -184,6 +184,11 @@ class Chain:
         """The actuated joints, in actuator order."""
         return tuple(j for j in self.joints if j.actuated)
 
+    def limits(self, actuated: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper position limits (rad or m) of all joints, or only the actuated ones."""
+        joints = self.actuated if actuated else self.joints
+        return np.array([j.range[0] for j in joints]), np.array([j.range[1] for j in joints])
+
     def frame(self, name: str) -> Frame:
         """The frame called ``name``."""
         for f in self.frames:

@@ -53,6 +53,11 @@ class Robot:
         """Actuator limits, N m or N, in actuator order."""
         return np.array([j.effort for j in self.chain.actuated])
 
+    @property
+    def joint_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """Position limits (rad or m) of the controlled joints, in actuator order."""
+        return self.chain.limits(actuated=True)
+
     def spec(self) -> mujoco.MjSpec:
         """A fresh ``MjSpec`` of the nominal model (effects edit a copy of it)."""
         return build_spec(self.chain, self.name)

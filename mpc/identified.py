@@ -194,8 +194,7 @@ def velocity_scale(robot: Robot, coulomb: np.ndarray, step: float, samples: int 
     """
     an = robot.analytic()
     rng = np.random.default_rng(seed)
-    lo = np.array([j.range[0] for j in robot.chain.joints])
-    hi = np.array([j.range[1] for j in robot.chain.joints])
+    lo, hi = robot.chain.limits()
     minv = np.zeros(len(lo))
     for q in rng.uniform(lo, hi, (samples, len(lo))):
         minv = np.maximum(minv, np.diag(np.linalg.inv(np.asarray(an.mass_matrix(q)))))

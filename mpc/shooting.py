@@ -131,9 +131,7 @@ class ShootingOCP:
         self.n_w, self.n_g, self.n_p = self.w.numel(), self.g.numel(), p.numel()
         self._stage_len = nx + nu + nz
         # Bounds: inputs in [-1, 1], joint ranges on q_1..q_N, x_0 set per solve.
-        joints = self.robot.chain.joints
-        self.joint_lo = np.array([j.range[0] for j in joints])
-        self.joint_hi = np.array([j.range[1] for j in joints])
+        self.joint_lo, self.joint_hi = self.robot.chain.limits()
         x_lo = np.r_[self.joint_lo, np.full(self.n, -np.inf)]
         x_hi = np.r_[self.joint_hi, np.full(self.n, np.inf)]
         lbw, ubw = [x_lo], [x_hi]

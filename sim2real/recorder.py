@@ -58,9 +58,7 @@ class ExcitingController:
         self.ex = ex
         self.robot = robot
         self.model = robot.analytic()
-        ctrl = robot.chain.actuated
-        lo = np.array([j.range[0] for j in ctrl])
-        hi = np.array([j.range[1] for j in ctrl])
+        lo, hi = robot.joint_range
         self.center = 0.5 * (lo + hi)
         inertia = np.diag(np.asarray(self.model.mass_matrix(self.center))).copy()
         self.effort = np.asarray(robot.effort, float)

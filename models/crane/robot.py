@@ -198,8 +198,7 @@ class CraneRobot(Robot):
         if qe.shape != (len(self.elastic_joints),):
             raise ValueError(f"q_elastic needs {len(self.elastic_joints)} values, got {qe.shape}")
         pos, jac = self._ik
-        ctrl = self.chain.actuated
-        bounds = (np.array([j.range[0] for j in ctrl]), np.array([j.range[1] for j in ctrl]))
+        bounds = self.joint_range
         return newton_ik(lambda qc: pos(np.r_[qc, qe]).full().ravel(),
                          lambda qc: jac(np.r_[qc, qe]).full(), target, q0, bounds, tol, max_iter)
 
