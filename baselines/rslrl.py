@@ -145,19 +145,15 @@ def train(args: TrainArgs) -> Path:
 
     """
     # --- run directory and config (saved config.json wins on resume)
-    if args.steps < 1:
-        raise ValueError(f"steps must be >= 1, got {args.steps}")
     out = Path(args.out)
     config_file = out / "config.json"
     checkpoint = latest_checkpoint(out)
-    if args.resume:
-        saved = runs.check_resume(out, checkpoint, args)
+    saved = runs.open_run(args, checkpoint, "model.pt")
+    if saved is not None:
         config, env_kwargs, n_envs = saved["config"], saved["env_kwargs"], saved["n_envs"]
         if args.n_envs not in (None, n_envs):
             raise ValueError(f"--resume: rsl-rl runs keep their n_envs ({n_envs})")
     else:
-        if checkpoint is not None or config_file.exists() or (out / "model.pt").exists():
-            raise ValueError(f"{out} already holds a run; pass --resume or choose another --out")
         saved, config, env_kwargs = {}, load_config(args.env_id, args.config), args.env_kwargs
         n_envs = args.n_envs or int(config["n_envs"])
     if n_envs < 1:

@@ -169,6 +169,24 @@ def check_resume(out: Path, checkpoint: Path | None, args: TrainArgs) -> dict[st
     return saved
 
 
+def open_run(args: TrainArgs, checkpoint: Path | None, model_name: str) -> dict[str, Any] | None:
+    """Check ``args.steps`` and the run folder: the saved record on ``--resume``, else ``None``.
+
+    Raises:
+        ValueError: ``steps < 1``, a bad resume (see :func:`check_resume`), or a folder that
+            already holds a run (checkpoint, ``config.json``, ``model_name``) without ``--resume``.
+
+    """
+    if args.steps < 1:
+        raise ValueError(f"steps must be >= 1, got {args.steps}")
+    out = Path(args.out)
+    if args.resume:
+        return check_resume(out, checkpoint, args)
+    if checkpoint is not None or (out / "config.json").exists() or (out / model_name).exists():
+        raise ValueError(f"{out} already holds a run; pass --resume or choose another --out")
+    return None
+
+
 def command_line(args: TrainArgs) -> str:
     """The ``simgap train`` command that runs ``args``."""
     parts = ["simgap", "train", "--env", args.env_id, "--algo", args.algo, "--steps",

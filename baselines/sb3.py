@@ -202,19 +202,15 @@ def train(args: TrainArgs) -> Path:
     # --- what to run: algo, run directory, config (saved config.json wins on resume)
     if args.algo not in ALGOS:
         raise ValueError(f"unknown algo {args.algo!r}; choose from {sorted(ALGOS)} or rslrl_ppo")
-    if args.steps < 1:
-        raise ValueError(f"steps must be >= 1, got {args.steps}")
     out = Path(args.out)
     config_file = out / "config.json"
     checkpoint = latest_checkpoint(out)
-    if args.resume:
-        saved = runs.check_resume(out, checkpoint, args)
+    saved = runs.open_run(args, checkpoint, "model.zip")
+    if saved is not None:
         config, done = saved["config"], int(CHECKPOINT_RE.match(checkpoint.name).group(1))
         args = dataclasses.replace(args, env_kwargs=saved["env_kwargs"],
                                    n_envs=args.n_envs or saved["n_envs"])
     else:
-        if checkpoint is not None or config_file.exists() or (out / "model.zip").exists():
-            raise ValueError(f"{out} already holds a run; pass --resume or choose another --out")
         saved, config, done = {}, load_config(args.env_id, args.algo, args.config), 0
     if done >= args.steps:
         print(f"{out}: already trained {done} >= {args.steps} steps")
