@@ -91,8 +91,9 @@ class Frame:
         moves: the transition ``A_{parent,i}`` as a product of moves, left to right.
         mass: link mass, kg (0 for a massless marker frame such as ``ee``).
         com: centre of mass in this frame, m.
-        inertia: principal moments about the centre of mass along this frame's
-            axes, kg m^2.
+        inertia: the inertia tensor about the centre of mass in this frame's axes,
+            kg m^2: three principal moments ``(ixx, iyy, izz)`` or the full tensor
+            ``(ixx, iyy, izz, ixy, ixz, iyz)`` (MuJoCo's ``fullinertia`` order).
         radius: radius of the drawn link, m (visual and contact geometry only).
 
     """
@@ -102,23 +103,37 @@ class Frame:
     moves: tuple[Move, ...]
     mass: float = 0.0
     com: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    inertia: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    inertia: tuple[float, ...] = (0.0, 0.0, 0.0)
     radius: float = 0.04
 
     def __post_init__(self) -> None:
         if self.mass < 0:
             raise ValueError(f"frame {self.name}: negative mass {self.mass}")
-        if any(i < 0 for i in self.inertia):
-            raise ValueError(f"frame {self.name}: negative inertia {self.inertia}")
-        i1, i2, i3 = self.inertia
-        if i1 + i2 < i3 - 1e-12 or i1 + i3 < i2 - 1e-12 or i2 + i3 < i1 - 1e-12:
+        if len(self.inertia) not in (3, 6):
+            raise ValueError(f"frame {self.name}: inertia needs 3 (principal) or 6 (full tensor) "
+                             f"values, got {len(self.inertia)}")
+        moments = np.linalg.eigvalsh(self.inertia_matrix)
+        scale = max(float(np.max(np.abs(moments))), 1e-12)
+        if moments[0] < -1e-9 * scale:
+            raise ValueError(f"frame {self.name}: inertia {self.inertia} is not positive "
+                             "semi-definite")
+        i1, i2, i3 = moments
+        if i1 + i2 < i3 - 1e-9 * scale:
             raise ValueError(f"frame {self.name}: inertia {self.inertia} breaks the triangle rule")
+
+    @property
+    def inertia_matrix(self) -> np.ndarray:
+        """The 3x3 inertia tensor about the centre of mass, kg m^2."""
+        if len(self.inertia) == 3:
+            return np.diag(np.asarray(self.inertia, float))
+        ixx, iyy, izz, ixy, ixz, iyz = self.inertia
+        return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]], float)
 
     @property
     def pseudo_inertia(self) -> np.ndarray:
         """The 4x4 matrix ``H_i = integral of R R^T dm`` of seed 001's ``T_i = tr(dA H dA^T)/2``."""
         c = np.asarray(self.com)
-        inertia = np.diag(self.inertia)
+        inertia = self.inertia_matrix
         second = 0.5 * np.trace(inertia) * np.eye(3) - inertia + self.mass * np.outer(c, c)
         h = np.zeros((4, 4))
         h[:3, :3] = second

@@ -53,7 +53,10 @@ def _add_frame(spec_parent: mujoco.MjsBody, frame: Frame, chain: Chain) -> mujoc
         body.explicitinertial = True
         body.mass = frame.mass
         body.ipos = np.asarray(frame.com, float)
-        body.inertia = np.asarray(frame.inertia, float)
+        if len(frame.inertia) == 6:
+            body.fullinertia = np.asarray(frame.inertia, float)
+        else:
+            body.inertia = np.asarray(frame.inertia, float)
     by_name = {j.name: j for j in chain.joints}
     for mv, after in joints:
         spec_j = by_name[str(mv.value)]

@@ -95,7 +95,7 @@ def _bodies(chain: Chain) -> list[_Body]:
             rot = tf[:3, :3]
             com = rot @ np.asarray(f.com) + tf[:3, 3]
             bodies[body]["inertia"] += _spatial_inertia(
-                f.mass, com, rot @ np.diag(f.inertia) @ rot.T
+                f.mass, com, rot @ f.inertia_matrix @ rot.T
             )
     return [_Body(**b) for b in bodies]
 
