@@ -16,6 +16,7 @@ import numpy as np
 import scipy.signal
 
 from simgap.models.chain import frame_transforms
+from simgap.models.rnea import build_recursive
 from simgap.models.robot import Robot
 
 
@@ -45,6 +46,9 @@ class NominalModel:
             )
         self.robot = robot
         self.model = robot.analytic()
+        # Newton-Euler: the same inverse dynamics as the Lagrange model (tested to 1e-10),
+        # a tenth of its instructions (the diagnosis evaluates it on every row, often).
+        self._inverse = build_recursive(robot.chain).inverse_dynamics
         self.n = len(robot.joint_names)
         self.damping = np.array([j.damping for j in robot.chain.joints])
         self.effort = np.asarray(robot.effort, float)
@@ -57,7 +61,7 @@ class NominalModel:
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """``M qdd + h - passive`` for rows of ``q, qd, qdd`` (T, n) -> (T, n), N m or N."""
-        f = self._mapped("id", self.model.inverse_dynamics, q.shape[0])
+        f = self._mapped("id", self._inverse, q.shape[0])
         return np.asarray(f(q.T, qd.T, qdd.T)).T
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
