@@ -7,11 +7,17 @@ from collections.abc import Callable
 
 from simgap.models.arm6 import Arm6Params, make_arm6
 from simgap.models.crane import CraneParams, make_crane
+from simgap.models.kr300 import Kr300Params, make_kr300
+from simgap.models.panda import PandaParams, make_panda
 from simgap.models.robot import Robot
+from simgap.models.tx40 import Tx40Params, make_tx40
 
 _ROBOTS: dict[str, tuple[Callable[..., Robot], type]] = {
     "arm6": (make_arm6, Arm6Params),
     "crane": (make_crane, CraneParams),
+    "kr300": (make_kr300, Kr300Params),
+    "tx40": (make_tx40, Tx40Params),
+    "panda": (make_panda, PandaParams),
 }
 
 

@@ -4,6 +4,7 @@ from simgap.models.effects.base import EffectRuntime as EffectRuntime
 from simgap.models.effects.contact import Contact as Contact
 from simgap.models.effects.delay import ActuatorDelay as ActuatorDelay
 from simgap.models.effects.friction import JointFriction as JointFriction
+from simgap.models.effects.joint_elasticity import JointElasticity as JointElasticity
 from simgap.models.effects.link_elasticity import LinkElasticity as LinkElasticity
 from simgap.models.effects.payload import Payload as Payload
 from simgap.models.effects.plant import Plant as Plant
@@ -16,7 +17,7 @@ from simgap.models.effects.spec import to_spec as to_spec
 from simgap.models.effects.wind import Wind as Wind
 
 __all__ = [
-    "EFFECTS", "ActuatorDelay", "Backlash", "Contact", "Effect", "EffectRuntime", "JointFriction",
-    "LinkElasticity", "Payload", "Plant", "SensorBias", "Wind", "make_effect", "parse_spec",
-    "resolve", "to_spec",
+    "EFFECTS", "ActuatorDelay", "Backlash", "Contact", "Effect", "EffectRuntime", "JointElasticity",
+    "JointFriction", "LinkElasticity", "Payload", "Plant", "SensorBias", "Wind", "make_effect",
+    "parse_spec", "resolve", "to_spec",
 ]

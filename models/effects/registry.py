@@ -10,6 +10,7 @@ from simgap.models.effects.base import Effect
 from simgap.models.effects.contact import Contact
 from simgap.models.effects.delay import ActuatorDelay
 from simgap.models.effects.friction import JointFriction
+from simgap.models.effects.joint_elasticity import JointElasticity
 from simgap.models.effects.link_elasticity import LinkElasticity
 from simgap.models.effects.payload import Payload
 from simgap.models.effects.sensor_bias import SensorBias
@@ -21,7 +22,7 @@ from simgap.models.robot import Robot
 EFFECTS: dict[str, type[Effect]] = {
     cls.name: cls
     for cls in (Effect, JointFriction, Payload, ActuatorDelay, SensorBias, Backlash, Wind, Contact,
-                LinkElasticity)
+                LinkElasticity, JointElasticity)
 }
 #: Names of the external disturbances (set by the envs' ``wind=``/``contact=``), as opposed
 #: to the plant's own unmodelled effects.

@@ -2,8 +2,9 @@
 
 Examples: ``joint_friction:q2:coulomb=4,viscous=0.9``, ``actuator_delay:all:delay=0.01``,
 ``payload:ee:mass=2``, ``wind:world:speed=8,turbulence=0.3``, ``payload:mass=2`` (default
-location), ``backlash`` (all defaults). :func:`to_spec` writes every parameter, with ``repr``
-floats, so ``parse_spec(to_spec(e)) == e`` exactly.
+location), ``backlash`` (all defaults), ``joint_elasticity:q2:stiffness=2e4,damping=20,rotor=0.05``.
+:func:`to_spec` writes every parameter, with ``repr`` floats, so ``parse_spec(to_spec(e)) == e``
+exactly.
 """
 
 from __future__ import annotations
