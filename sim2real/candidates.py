@@ -1,7 +1,8 @@
 """Every candidate explanation of a gap: each section 5 effect at each plausible location.
 
 A location is plausible when the effect can act there on the nominal model: joint effects
-on every controlled joint (and ``all`` for the delay), payloads on every moving body whose
+on every controlled joint (and ``all`` for the delay and for friction, per-joint
+coefficients), payloads on every moving body whose
 point mass changes the joint forces (a body with the same origin as another one, such as
 arm6's ``ee`` and ``link6``, is one location, named by the end effector first).
 """
@@ -56,5 +57,6 @@ def enumerate_candidates(sig: Signals) -> list[Candidate]:
     joints = sig.nominal.robot.joint_names
     out = [Candidate(eff, j) for eff in JOINT_EFFECTS for j in joints]
     out.append(Candidate("actuator_delay", "all"))
+    out.append(Candidate("joint_friction", "all"))
     out += [Candidate("payload", b, al) for b, al in payload_locations(sig)]
     return out

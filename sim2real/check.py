@@ -30,10 +30,10 @@ from simgap.sim2real.diagnose import diagnose
 from simgap.sim2real.recorder import record
 
 EFFECT_TYPES = ("none", "joint_friction", "payload", "actuator_delay", "sensor_bias", "backlash",
-                "link_elasticity")
+                "joint_elasticity", "link_elasticity")
 #: Effects drawn per robot; the crane's nominal model is rigid (pcd=0).
 ROBOT_EFFECTS = {
-    "arm6": EFFECT_TYPES[:6],
+    "arm6": EFFECT_TYPES[:7],
     "crane": ("none", "link_elasticity", "joint_friction", "payload", "actuator_delay",
               "sensor_bias"),
 }
@@ -49,6 +49,13 @@ NOISE_Q, NOISE_QD = 1e-4, 1e-3
 PAYLOAD_BODIES = {"arm6": ("link3", "link4", "link5", "ee"), "crane": ("link3", "ee")}
 PAYLOAD_MASS = {"arm6": (0.5, 5.0), "crane": (50.0, 500.0)}
 EQUIVALENT = {"link6": "ee"}
+#: The parameters CONTRACTS section 5 names per effect: the ones scored (the plant's other
+#: settings, such as a backlash's rotor inertia, are fixed in the benchmark).
+SECTION5_PARAMETERS = {
+    "joint_friction": ("coulomb", "viscous"), "payload": ("mass",), "actuator_delay": ("delay",),
+    "sensor_bias": ("bias",), "backlash": ("width",),
+    "joint_elasticity": ("stiffness", "damping", "rotor"),
+}
 
 
 def draw_effect(kind: str, rng: np.random.Generator, robot: Any) -> str:
@@ -72,14 +79,28 @@ def draw_effect(kind: str, rng: np.random.Generator, robot: Any) -> str:
         return f"actuator_delay:{loc}:delay={0.002 * int(rng.integers(2, 16)):.3f}"
     if kind == "sensor_bias":
         return f"sensor_bias:{j}:bias={rng.choice([-1, 1]) * rng.uniform(0.002, 0.03):.4g}"
+    if kind == "joint_elasticity":
+        # link-side natural frequency 4-15 Hz, rotor 5-30 % of the joint's inertia,
+        # damping ratio 0.02-0.2 of the motor-link mode
+        inertia = float(np.diag(np.asarray(robot.analytic().mass_matrix(
+            np.mean(robot.joint_range, axis=0))))[joints.index(j)])
+        k = inertia * (2 * np.pi * rng.uniform(4.0, 15.0)) ** 2
+        rotor = inertia * rng.uniform(0.05, 0.3)
+        reduced = inertia * rotor / (inertia + rotor)
+        d = 2 * rng.uniform(0.02, 0.2) * np.sqrt(k * reduced)
+        return f"joint_elasticity:{j}:stiffness={k:.4g},damping={d:.4g},rotor={rotor:.4g}"
     if kind == "backlash":
         return f"backlash:{j}:width={rng.uniform(0.002, 0.02):.4g}"
     raise ValueError(f"unknown effect kind {kind!r}")
 
 
 def _param_error(truth: dict[str, float], found: dict[str, float], kind: str,
-                 dt: float, robot: Any = None) -> tuple[float | None, bool | None]:
+                 dt: float, robot: Any = None, identifiable: dict[str, bool] | None = None,
+                 ) -> tuple[float | None, bool | None]:
     """Largest relative parameter error and whether it meets the target (delay: 1 sample).
+
+    Only the parameters the diagnosis calls identifiable are scored (the issue's target);
+    ``identifiable`` False for all of them gives ``(None, None)``: flagged, not scored.
 
     ``link_elasticity``: the fitted model's stiffness at the true PCD (same static tip
     compliance), the identifiable combination; damping and location are flagged.
@@ -98,7 +119,9 @@ def _param_error(truth: dict[str, float], found: dict[str, float], kind: str,
     if kind == "actuator_delay":
         err = abs(found.get("delay", np.inf) - truth["delay"])
         return err / truth["delay"], bool(err <= dt + 1e-9)
-    keys = [k for k in truth if k in found and truth[k] not in (None, 0)]
+    flagged = {k for k, ok in (identifiable or {}).items() if not ok}
+    keys = [k for k in SECTION5_PARAMETERS.get(kind, tuple(truth))
+            if k in truth and k in found and truth[k] not in (None, 0) and k not in flagged]
     if not keys:
         return None, None
     rel = max(abs(found[k] - truth[k]) / abs(truth[k]) for k in keys)
@@ -131,7 +154,8 @@ def run_case(case: int, seed: int, seconds: float) -> dict[str, Any]:
     first = effects[0] if effects else None
     rel, ok = (None, None)
     if first is not None and out["effect"] == first.name and len(effects) == 1:
-        rel, ok = _param_error(first.parameters(), out["parameters"], first.name, ds.dt, robot)
+        rel, ok = _param_error(first.parameters(), out["parameters"], first.name, ds.dt, robot,
+                               out.get("identifiable"))
     return {
         "case": case, "seed": seed, "seconds": seconds, "robot": name,
         "truth": ";".join(to_spec(e) for e in effects) or "none",
@@ -143,6 +167,8 @@ def run_case(case: int, seed: int, seconds: float) -> dict[str, Any]:
         "location_ok": (out["effect"], found[0][1]) == true[0] if len(effects) == 1 else None,
         "both_ok": set(true) <= set(found) if len(effects) == 2 else None,
         "param_rel_error": rel, "param_ok": ok, "parameters": json.dumps(out["parameters"]),
+        "param_flagged": ",".join(k for k, v in out.get("identifiable", {}).items() if not v),
+        "false_pair": len(effects) < 2 and "two_effect" in out,
         "gap_before": out["gap_before"], "gap_after": out["gap_after"], "shrink": out["shrink"],
         "cpu_s": cpu,
         "pcd_tip_gaps": json.dumps([r["tip_gap_m"] for r in out.get("link_elasticity_pcds", [])]),
@@ -161,7 +187,7 @@ def summarise(rows: list[dict[str, Any]]) -> str:
                      for t in labels)
 
     def frac(rs: list[dict[str, Any]], key: str) -> str:
-        vals = [bool(r[key]) for r in rs if r[key] is not None]
+        vals = [bool(r[key]) for r in rs if r.get(key) is not None]
         return f"{np.mean(vals):.1%} of {len(vals)}" if vals else "n/a"
 
     eff = [r for r in single if r["true_effect"] != "none"]
@@ -177,8 +203,10 @@ def summarise(rows: list[dict[str, Any]]) -> str:
 - `none` on clean data: {frac(clean, 'effect_ok')}
 - location correct (single effects): {frac(eff, 'location_ok')}
 - both effects of a pair found: {frac(pairs, 'both_ok')}
-- parameters within 15 % (delay within one sample), correctly named single effects:
-  {frac(eff, 'param_ok')}
+- identifiable parameters within 15 % (delay within one sample), correctly named single
+  effects: {frac(eff, 'param_ok')}; cases with a parameter flagged non-identifiable:
+  {sum(bool(r.get('param_flagged')) for r in eff if r['effect_ok'])}
+- single-effect or clean cases reported as a pair (false pairs): {frac(single, 'false_pair')}
 - median held-out shrink, correctly named: {np.median(shr) if shr else float('nan'):.1%}
 - CPU per diagnosis: median {np.median(cpu):.1f} s, max {max(cpu):.1f} s
 {_per_robot(rows, frac)}"""

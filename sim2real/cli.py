@@ -43,6 +43,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     downstream.add_arguments(w)
     w.set_defaults(func=downstream.run)
 
+    from simgap.sim2real import independent_check
+
+    independent_check.add_parser(subparsers)
+
 
 def _record(args: argparse.Namespace) -> int:
     from simgap.sim2real.dataset import save

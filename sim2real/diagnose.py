@@ -3,12 +3,17 @@
 1. Where: :func:`simgap.sim2real.where.localise`.
 2. Which: every candidate (:mod:`candidates`) is fitted on the training blocks
    (:mod:`fit`); residual-domain fits are screened by their held-out inverse-dynamics
-   residual, then the shortlist and every backlash fit are replayed open loop on the
-   held-out blocks (:mod:`rollout`). Score: held-out gap ratio times ``1 + PENALTY k``
-   (k fitted parameters). ``none`` when no candidate shrinks the held-out gap by
-   :data:`MIN_SHRINK` and the residual by :data:`MIN_RESIDUAL_DROP`.
-3. How far: ``gap_before``/``gap_after``/``shrink`` on the held-out blocks, and the same
-   for the best two-effect model when the best single effect leaves a large gap.
+   residual (a sensor bias also by the kinematic residual ``ee - FK(q)`` when the run
+   has ``ee``), then the shortlist and the motor-side fits (backlash, joint elasticity:
+   :mod:`motor_side`, on the joints whose residual stands above the noise floor) are
+   replayed open loop on the held-out blocks (:mod:`rollout`). Score: held-out gap ratio
+   times ``1 + PENALTY k`` (k fitted parameters). ``none`` when no candidate shrinks the
+   held-out gap by :data:`MIN_SHRINK` and the residual by :data:`MIN_RESIDUAL_DROP` (or
+   significantly, :func:`drop_test`). ``all`` joints (delay, friction) only when at least two joints
+   carry the effect significantly on their own.
+3. How far: ``gap_before``/``gap_after``/``shrink`` on the held-out blocks (joint and,
+   with ``ee``, end-effector prediction error), and the same for the best two-effect model
+   found by forward selection (:func:`_second_effect`) when a second effect is significant.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ import numpy as np
 from simgap.models import load_robot
 from simgap.models.robot import Robot
 from simgap.sim2real import elastic
-from simgap.sim2real.candidates import enumerate_candidates
+from simgap.sim2real.candidates import Candidate, enumerate_candidates
 from simgap.sim2real.dataset import Dataset
 from simgap.sim2real.dynamics import NominalModel
 from simgap.sim2real.fit import (
@@ -29,13 +34,17 @@ from simgap.sim2real.fit import (
     fit_backlash,
     fit_backlash_rattle,
     fit_candidate,
+    fit_delay,
     rattle_index,
     rattling,
 )
+from simgap.sim2real.motor_side import fit_joint_elasticity
 from simgap.sim2real.rollout import HORIZON, Hypothesis, gap, rollout_errors, window_starts
-from simgap.sim2real.signals import Signals, prepare
+from simgap.sim2real.signals import Signals, ee_explained, prepare, residual_noise_floor
 from simgap.sim2real.where import localise
 
+#: Effects fitted in the residual domain (:func:`fit_candidate` refits them jointly).
+RESIDUAL_EFFECTS = ("joint_friction", "payload", "sensor_bias", "actuator_delay")
 #: Complexity penalty per fitted parameter on the score (relative).
 PENALTY = 0.02
 #: Shortlist size after the residual-domain screening.
@@ -43,16 +52,47 @@ SHORTLIST = 6
 #: Thresholds for naming an effect rather than ``none``.
 MIN_SHRINK = 0.15
 MIN_RESIDUAL_DROP = 0.3
-#: A second effect is sought when the best single effect leaves more than this fraction of
-#: the gap; it is kept when the pair's gap is under ``SECOND_EFFECT_GAIN`` times the
-#: single's and it removes ``MIN_RESIDUAL_DROP`` of the residual the first one leaves.
-SECOND_EFFECT_LEFT = 0.1
+#: An effect is also named (shrink above 2 %) when on its own joints it removes
+#: ``MIN_RESIDUAL_DROP`` of the held-out residual with t >= ``PAIR_MIN_T`` and
+#: ``NAMED_MIN_EXCESS`` times the noise floor.
+NAMED_MIN_EXCESS = 5.0
+#: Second effect (forward selection): the ``PAIR_SHORTLIST`` best residual-domain fits on
+#: what the first leaves are refitted jointly with it; one is significant when it removes
+#: ``PAIR_MIN_DROP`` of the held-out residual left, with Student's t over the held-out
+#: blocks of at least ``PAIR_MIN_T`` and ``PAIR_MIN_EXCESS`` times the noise floor; the
+#: replayed pair must leave under ``PAIR_GAIN`` of the single's gap (an elastic boom as
+#: the second: ``SECOND_EFFECT_GAIN``).
+PAIR_SHORTLIST = 4
+#: Fewer held-out blocks than this (a run under ~15 s) are tested in quarter blocks.
+MIN_TEST_BLOCKS = 5
+PAIR_MIN_DROP = 0.2
+PAIR_MIN_T = 3.0
+PAIR_MIN_EXCESS = 1.0
+PAIR_GAIN = 0.9
 SECOND_EFFECT_GAIN = 0.75
+#: A bias is seen on ``ee`` when it leaves at most ``EE_MAX_RATIO`` of the held-out kinematic
+#: residual and removes ``EE_MIN_EXCESS`` times its noise floor.
+EE_MAX_RATIO = 0.5
+EE_MIN_EXCESS = 25.0
 #: The rattle path (backlash from a decoupled encoder) is taken only when no residual-domain
 #: candidate leaves less than this fraction of the held-out residual.
 RATTLE_MAX_RESIDUAL = 0.5
+#: Motor-side fits (backlash, joint elasticity; seconds of simulation each) are tried on a
+#: joint only when its held-out residual's mean square exceeds this many noise floors
+#: (clean runs: 1.2-1.7).
+MOTOR_SIDE_EXCESS = 5.0
 #: The nominal model the diagnosis compares against, per robot (crane: rigid, no PCD).
 NOMINAL_PARAMS: dict[str, dict[str, Any]] = {"crane": {"pcd": 0}}
+
+GAP_METRIC_EE = (
+    "root-mean-square, over all held-out windows and time steps, of the open-loop prediction "
+    "error of the model started from the low-passed measured state and driven by the "
+    "recorded commands for {h:g} s per window, taken over the joint positions (rad for "
+    "hinges, m for slides) and the three world coordinates of the end effector (its error "
+    "against the low-passed measured ee, m, divided by the robot's largest lever {lev:.3g} m "
+    "per rad: the largest RMS |dFK/dq_j|) together; held-out data: every third block of "
+    "{b:g} s of the run"
+)
 
 GAP_METRIC = (
     "root-mean-square, over all held-out windows, time steps and joints, of the open-loop "
@@ -73,9 +113,13 @@ def nominal_robot(name: str) -> Robot:
     return load_robot(name, **NOMINAL_PARAMS.get(name, {}))
 
 
-def _id_ratio(sig: Signals, target: np.ndarray, yhat: np.ndarray) -> float:
+def _id_ratio(sig: Signals, target: np.ndarray, yhat: np.ndarray,
+              cols: list[int] | None = None) -> float:
+    """Held-out weighted residual left by ``yhat`` over ``target``'s (on ``cols``)."""
     te = sig.test
-    w = 1.0 / sig.scale
+    if cols is not None:
+        target, yhat = target[:, cols], yhat[:, cols]
+    w = 1.0 / (sig.scale if cols is None else sig.scale[cols])
     before = np.sum((target[te] * w) ** 2)
     return float(np.sum(((target[te] - yhat[te]) * w) ** 2) / max(before, 1e-300))
 
@@ -83,6 +127,118 @@ def _id_ratio(sig: Signals, target: np.ndarray, yhat: np.ndarray) -> float:
 def _entry(fit: Fit, score: float, **extra: Any) -> dict[str, Any]:
     return {"effect": fit.candidate.effect, "location": fit.candidate.location,
             "score": float(score), "parameters": fit.parameters, **extra}
+
+
+def _test_blocks(sig: Signals) -> list[np.ndarray]:
+    """Row indices of each contiguous held-out block."""
+    rows = np.flatnonzero(sig.test)
+    if rows.size == 0:
+        return []
+    cuts = np.flatnonzero(np.diff(rows) > 1) + 1
+    blocks = [b for b in np.split(rows, cuts) if b.size > 1]
+    if len(blocks) < MIN_TEST_BLOCKS:
+        # a short run: quarter blocks, so that the t statistic has some samples
+        blocks = [p for b in blocks for p in np.array_split(b, 4) if p.size > 1]
+    return blocks
+
+
+def drop_test(sig: Signals, before: np.ndarray, after: np.ndarray,
+              cols: np.ndarray | list[int] | None = None) -> tuple[float, float, float]:
+    """Held-out significance of a residual reduction ``before -> after`` (both (T-1, n)).
+
+    Returns:
+        ``(relative, t, excess)``: the weighted sum of squares removed on ``cols`` over the
+        one before; Student's t of the per-block reductions (held-out blocks are the
+        samples); the mean square removed per row over the noise floor's
+        (:func:`residual_noise_floor`) on those joints.
+
+    """
+    cols = np.arange(sig.n) if cols is None else np.asarray(cols, int)
+    w = 1.0 / sig.scale[cols]
+    blocks = _test_blocks(sig)
+    d = np.array([np.sum((before[b][:, cols] * w) ** 2 - (after[b][:, cols] * w) ** 2)
+                  for b in blocks])
+    te = sig.test
+    tot = float(np.sum((before[te][:, cols] * w) ** 2))
+    rel = float(d.sum() / max(tot, 1e-300))
+    sd = float(np.std(d, ddof=1)) if d.size > 1 else np.inf
+    t = float(d.mean() / (sd / np.sqrt(d.size))) if sd > 0 else (np.inf if d.mean() > 0 else 0.0)
+    floor = float(np.sum(residual_noise_floor(sig)[cols] * w**2))
+    excess = float(d.sum() / te.sum() / max(floor, 1e-300))
+    return rel, t, excess
+
+
+def _significant(rel: float, t: float, excess: float) -> bool:
+    return rel >= PAIR_MIN_DROP and t >= PAIR_MIN_T and excess >= PAIR_MIN_EXCESS
+
+
+def _ee_significant(sig: Signals, fit: Fit, base: Fit | None = None,
+                    ) -> tuple[bool, float, float]:
+    """Whether ``fit`` (a sensor bias) explains the measured ``ee`` beyond its noise floor.
+
+    With ``base``, the test is of ``fit`` added to ``base``'s bias against ``base`` alone.
+    """
+    if not sig.has_ee or fit.candidate.effect != "sensor_bias" or fit.hypothesis.bias is None:
+        return False, 1.0, 0.0
+    b0 = base.hypothesis.bias if base is not None else None
+    both = fit.hypothesis.bias if b0 is None else fit.hypothesis.bias + b0
+    ratio, excess = ee_explained(sig, both, b0)
+    return bool(ratio <= EE_MAX_RATIO and excess >= EE_MIN_EXCESS), ratio, excess
+
+
+def _replay_gap(sig: Signals, hyp: Hypothesis, starts: np.ndarray, horizon: int) -> float:
+    """The held-out gap of ``hyp`` (:data:`GAP_METRIC_EE` with ``ee``, else :data:`GAP_METRIC`)."""
+    err = rollout_errors(sig, hyp, starts, horizon, with_ee=True)
+    err[:, :, sig.n:] /= sig.ee_lever
+    return gap(err)
+
+
+def _own_columns(sig: Signals, fit: Fit) -> list[int]:
+    """The joints a fitted candidate acts on (all of them for a body or ``all``)."""
+    names = sig.nominal.robot.joint_names
+    loc = fit.candidate.location
+    return [names.index(loc)] if loc in names else list(range(sig.n))
+
+
+def delay_location(sig: Signals, target: np.ndarray) -> tuple[str, list[dict[str, Any]]]:
+    """``all`` or one joint for a delay, from per-joint delay fits and held-out tests.
+
+    Each joint's delay is fitted alone and tested (:func:`drop_test` on its column); the
+    delay is on ``all`` joints when at least two joints have a significant delay and
+    their delays agree within one sample, else on the most significant joint.
+    """
+    names = sig.nominal.robot.joint_names
+    rows = []
+    for j, name in enumerate(names):
+        f = fit_delay(sig, target, name)
+        rel, t, excess = drop_test(sig, target, target - f.yhat, [j])
+        rows.append({"joint": name, "delay": f.parameters["delay"], "relative": rel, "t": t,
+                     "excess": excess, "significant": _significant(rel, t, excess)})
+    sig_rows = [r for r in rows if r["significant"]]
+    if len(sig_rows) >= 2:
+        ks = np.array([r["delay"] for r in sig_rows]) / sig.dt
+        if np.max(ks) - np.min(ks) <= 1.0 + 1e-9:
+            return "all", rows
+    best = max(rows, key=lambda r: (r["significant"], r["relative"]))
+    return best["joint"], rows
+
+
+def _friction_single(sig: Signals, fit_all: Fit) -> str | None:
+    """The one joint of a friction-on-every-joint fit that is significant, if only one is.
+
+    Each joint's column of the fit is tested on its own (:func:`drop_test`); friction on
+    ``all`` joints stands when at least two are significant.
+    """
+    names = sig.nominal.robot.joint_names
+    rel = []
+    for j in range(sig.n):
+        only = np.zeros_like(sig.ef)
+        only[:, j] = fit_all.yhat[:, j]
+        r, t, excess = drop_test(sig, sig.ef, sig.ef - only, [j])
+        rel.append((_significant(r, t, excess), r))
+    if sum(ok for ok, _ in rel) >= 2:
+        return None
+    return names[max(range(sig.n), key=lambda j: rel[j])]
 
 
 def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
@@ -107,8 +263,7 @@ def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
     test_starts = window_starts(sig, sig.test, horizon)
     if len(test_starts) < 3:
         raise ValueError("inconclusive: fewer than 3 held-out windows")
-    base_err = rollout_errors(sig, Hypothesis(), test_starts, horizon)
-    gap_before = gap(base_err)
+    gap_before = _replay_gap(sig, Hypothesis(), test_starts, horizon)
 
     fits: list[tuple[Fit, float]] = []
     for cand in enumerate_candidates(sig):
@@ -119,11 +274,35 @@ def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
     fits.sort(key=lambda p: p[1] * (1 + PENALTY * p[0].n_params))
     best_id = fits[0][1]
     short = [f for f, _ in fits[:SHORTLIST]]
-    # Backlash: fitted by simulation on the joints whose residual share is largest, when
-    # the residual-domain candidates leave most of the residual unexplained.
-    if best_id > RATTLE_MAX_RESIDUAL:
-        shares = sorted(robot.joint_names, key=lambda n: -where["joints"][n]["share"])
-        short += [fit_backlash(sig, j) for j in shares[:2]]
+    # A bias on a joint the dynamics hardly see, but the measured ee does.
+    ee_sig = {id(f): _ee_significant(sig, f) for f, _ in fits}
+    short += [f for f, _ in fits[SHORTLIST:] if ee_sig[id(f)][0]]
+    # Motor-side effects (the encoder reads the motor, the link is not measured): fitted by
+    # simulation from an observer's link estimate, on the joints with the largest residual
+    # share, when the residual-domain candidates leave most of the residual unexplained or
+    # the best of them is a bias or friction on such a joint (gear play on a loaded joint
+    # looks like an encoder offset of half its width).
+    shares = sorted(robot.joint_names, key=lambda n: -where["joints"][n]["share"])
+    torque_hf, rel_hf = rattle_index(sig)
+    where["rattle"] = {n: {"torque_fraction": float(a), "relative": float(b)}
+                       for n, a, b in zip(robot.joint_names, torque_hf, rel_hf, strict=True)}
+    rattler = rattling(sig) if best_id > RATTLE_MAX_RESIDUAL else None
+    # Only joints whose held-out residual stands above the noise floor are worth a fit.
+    excess = np.mean(sig.ef[sig.test] ** 2, axis=0) / np.maximum(residual_noise_floor(sig),
+                                                                 1e-300)
+    loud = [n for n in shares[:2] if excess[robot.joint_names.index(n)] > MOTOR_SIDE_EXCESS]
+    lead = fits[0][0].candidate
+    play_joints: list[str] = []
+    if best_id > RATTLE_MAX_RESIDUAL or (
+            lead.effect in ("sensor_bias", "joint_friction") and lead.location in loud):
+        play_joints = list(loud)
+    if rattler is not None and rattler not in play_joints:
+        play_joints.append(rattler)
+    short += [fit_backlash_rattle(sig, j) if j == rattler else fit_backlash(sig, j)
+              for j in play_joints]
+    if best_id > RATTLE_MAX_RESIDUAL and loud and not elastic.applicable(robot):
+        # (a robot with a flexible boom has its own elastic candidate, the PCD model below)
+        short.append(fit_joint_elasticity(sig, loud[0]))
 
     pcd_fits: dict[int, elastic.PcdFit] = {}
     if elastic.applicable(robot):
@@ -133,29 +312,50 @@ def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
 
     scored: list[tuple[Fit, float, float]] = []
     for f in short:
-        g = gap(rollout_errors(sig, f.hypothesis, test_starts, horizon))
+        g = _replay_gap(sig, f.hypothesis, test_starts, horizon)
         ratio = g / gap_before if gap_before > 0 else 1.0
         scored.append((f, ratio * (1 + PENALTY * f.n_params), g))
-    torque_hf, rel_hf = rattle_index(sig)
-    where["rattle"] = {n: {"torque_fraction": float(a), "relative": float(b)}
-                       for n, a, b in zip(robot.joint_names, torque_hf, rel_hf, strict=True)}
-    rattler = rattling(sig) if best_id > RATTLE_MAX_RESIDUAL else None
-    if rattler is not None:
-        # A decoupled (rattling) encoder side: backlash at the worst joint, whatever the
-        # replays say (its internal state cannot be replayed from the measurements).
-        f = fit_backlash_rattle(sig, rattler)
-        g = gap(rollout_errors(sig, f.hypothesis, test_starts, horizon))
-        scored.append((f, 0.0, g))
     scored.sort(key=lambda p: p[1])
     best, best_score, best_gap = scored[0]
+    delay_tests = None
+    if best.candidate.effect == "actuator_delay":
+        loc, delay_tests = delay_location(sig, sig.ef)
+        if loc != best.candidate.location:
+            best = fit_candidate(sig, Candidate("actuator_delay", loc))
+            best_gap = _replay_gap(sig, best.hypothesis, test_starts, horizon)
+            best_score = best_gap / gap_before * (1 + PENALTY * best.n_params)
+            scored.insert(0, (best, best_score, best_gap))
+    if best.candidate == Candidate("joint_friction", "all"):
+        single = _friction_single(sig, best)
+        if single is not None:
+            # Friction on one joint only, unless friction on every joint replays better by
+            # more than its extra parameters cost (a short run's few held-out blocks can
+            # leave every per-joint test short of significance).
+            one = fit_candidate(sig, Candidate("joint_friction", single))
+            one_gap = _replay_gap(sig, one.hypothesis, test_starts, horizon)
+            one_score = one_gap / gap_before * (1 + PENALTY * one.n_params)
+            if one_score <= best_score:
+                best, best_gap, best_score = one, one_gap, one_score
+                scored.insert(0, (best, best_score, best_gap))
+            else:
+                scored.insert(1, (one, one_score, one_gap))
     id_ratio = {id(f): r for f, r in fits}
+    if best.yhat is not None:
+        id_ratio.setdefault(id(best), _id_ratio(sig, sig.ef, best.yhat))
     ranking = [_entry(f, s, gap_after=g, residual_ratio=id_ratio.get(id(f)))
                for f, s, g in scored]
-    ranking += [_entry(f, r, residual_ratio=r) for f, r in fits[SHORTLIST:]]
+    ranking += [_entry(f, r, residual_ratio=r) for f, r in fits[SHORTLIST:]
+                if not ee_sig[id(f)][0]]
 
     shrink = 1.0 - best_gap / gap_before if gap_before > 0 else 0.0
-    named = (shrink >= MIN_SHRINK or (best_id <= 1 - MIN_RESIDUAL_DROP and shrink > 0.02)
-             or rattler is not None)
+    best_ee = _ee_significant(sig, best)
+    best_res = id_ratio.get(id(best), 1.0)
+    own = (drop_test(sig, sig.ef, sig.ef - best.yhat, _own_columns(sig, best))
+           if best.yhat is not None else (0.0, 0.0, 0.0))
+    own_ok = own[0] >= MIN_RESIDUAL_DROP and own[1] >= PAIR_MIN_T and own[2] >= NAMED_MIN_EXCESS
+    named = (shrink >= MIN_SHRINK or (best_res <= 1 - MIN_RESIDUAL_DROP and shrink > 0.02)
+             or ((best_ee[0] or own_ok) and shrink > 0.02)
+             or (best.candidate == Candidate("backlash", rattler or "") and shrink > 0.02))
     out: dict[str, Any] = {
         "robot": ds.robot,
         "effect": best.candidate.effect if named else "none",
@@ -165,22 +365,34 @@ def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
         "gap_before": gap_before,
         "gap_after": best_gap if named else gap_before,
         "shrink": shrink if named else 0.0,
-        "gap_metric": GAP_METRIC.format(h=HORIZON, b=1.0),
+        "gap_metric": (GAP_METRIC_EE if sig.has_ee else GAP_METRIC).format(
+            h=HORIZON, b=1.0, lev=sig.ee_lever),
         "ranking": ranking,
         "where": where,
         "notes": list(best.notes) if named else [],
     }
+    if delay_tests is not None:
+        out["delay_location_tests"] = delay_tests
     if named and best.candidate.aliases:
         out["location_aliases"] = list(best.candidate.aliases)
         out["notes"].append(f"{best.candidate.location} and {', '.join(best.candidate.aliases)} "
                             "are the same point: the data cannot tell them apart")
-    if named and two_effects and best_gap > SECOND_EFFECT_LEFT * gap_before:
-        pair = _second_effect(sig, best, test_starts, horizon,
-                              pcd_fits[1].fit if 1 in pcd_fits else None)
-        if pair is not None and pair[1] < SECOND_EFFECT_GAIN * best_gap:
-            f2, g2 = pair
+    blind = [f.candidate.location for f, _ in fits
+             if f.candidate.effect == "sensor_bias" and not f.identifiable["bias"]]
+    if blind:
+        out["not_identifiable"] = [f"sensor_bias:{j}" for j in blind]
+        src = ("the dynamics and the measured end-effector position" if sig.has_ee else
+               "the dynamics (the run has no 'ee' column to measure it kinematically)")
+        out["notes"].append(f"an encoder offset on {', '.join(blind)} is not identifiable: "
+                            f"{src} do not depend on it; such a bias would go undetected")
+    if named and two_effects:
+        pair, search = _second_effect(sig, best, best_gap, fits, test_starts, horizon,
+                                      pcd_fits[1].fit if 1 in pcd_fits else None, rattler)
+        out["two_effect_search"] = search
+        if pair is not None:
+            f1, f2, g2 = pair
             out["two_effect"] = {
-                "effects": [_entry(best, best_score), _entry(f2, g2 / gap_before)],
+                "effects": [_entry(f1, best_score), _entry(f2, g2 / gap_before)],
                 "gap_after": g2, "shrink": 1.0 - g2 / gap_before,
             }
     if named and best.candidate.effect == "link_elasticity":
@@ -215,41 +427,84 @@ def _pcd_table(sig: Signals, pcd_fits: dict[int, elastic.PcdFit], starts: np.nda
     rows = []
     for k in elastic.PCD_COUNTS:
         pf = pcd_fits.get(k) or elastic.fit_pcd(sig, k)
-        g = gap_before if k == 0 else gap(rollout_errors(sig, pf.fit.hypothesis, starts,
-                                                          horizon))
+        g = gap_before if k == 0 else _replay_gap(sig, pf.fit.hypothesis, starts, horizon)
         rows.append({"k": k, "gap_after": g, "shrink": 1.0 - g / gap_before,
                      "tip_gap_m": pf.tip_gap, "parameters": pf.fit.parameters,
                      "nfev": pf.summary.get("nfev", 0)})
     return rows
 
 
-def _second_effect(sig: Signals, first: Fit, starts: np.ndarray, horizon: int,
-                   elastic_fit: Fit | None = None) -> tuple[Fit, float] | None:
-    """Best second effect on top of ``first``: refit on what ``first`` leaves, replay the pair.
+def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[Fit, float]],
+                   starts: np.ndarray, horizon: int, elastic_fit: Fit | None = None,
+                   rattler: str | None = None,
+                   ) -> tuple[tuple[Fit, Fit, float] | None, list[dict[str, Any]]]:
+    """Forward selection of a second effect on top of ``first``.
 
-    ``elastic_fit`` (the crane's one-PCD model, fitted alone) is also tried as the second.
+    Every residual-domain candidate is fitted to what ``first`` leaves; the best few are
+    refitted jointly with ``first`` (alternating refits, both residual-domain models),
+    kept only when they remove a significant part of the held-out residual on the joints
+    they act on (:func:`drop_test`: relative drop, t over held-out blocks, excess over
+    the noise floor;
+    a bias seen on ``ee``: :func:`_ee_significant`), and the pair is replayed: it must
+    leave under ``PAIR_GAIN`` of ``first``'s held-out gap. ``elastic_fit`` (the crane's
+    one-PCD model) is also tried. A rattling joint's own residual is left out of the tests.
+
+    Returns:
+        ``((first refitted, second, pair gap) or None, the search log)``.
+
     """
-    target = sig.ef - first.yhat if first.yhat is not None else sig.ef
-    fits = []
+    cols = [j for j, n in enumerate(sig.nominal.robot.joint_names) if n != rattler]
+    same = (first.candidate.effect, first.candidate.location)
+    base = first.yhat if first.yhat is not None else np.zeros_like(sig.ef)
+    target = sig.ef - base
+    tried = []
     for cand in enumerate_candidates(sig):
-        if cand.effect == "backlash" or (cand.effect, cand.location) == (
-                first.candidate.effect, first.candidate.location):
+        if cand.effect == "backlash" or (cand.effect, cand.location) == same:
+            continue
+        if first.candidate.location == "all" and cand.effect == first.candidate.effect:
+            continue
+        if cand.location == "all" and cand.effect == first.candidate.effect:
             continue
         f = fit_candidate(sig, cand, target)
-        fits.append((f, _id_ratio(sig, target, f.yhat)))
-    fits.sort(key=lambda p: p[1])
-    best: tuple[Fit, float] | None = None
-    for f, r in fits[:3]:
-        if r > 1 - MIN_RESIDUAL_DROP:
-            continue
-        g = gap(rollout_errors(sig, first.hypothesis.combine(f.hypothesis), starts, horizon))
-        if best is None or g < best[1]:
-            best = (f, g)
+        r = _id_ratio(sig, target, f.yhat, cols) if cols else 1.0
+        tried.append((f, r))
+    tried.sort(key=lambda p: p[1] * (1 + PENALTY * p[0].n_params))
+    shortlist = [f for f, _ in tried[:PAIR_SHORTLIST]]
+    if first.candidate.effect != "backlash":
+        shortlist += [f for f, _ in tried[PAIR_SHORTLIST:] if _ee_significant(sig, f, first)[0]]
+    log: list[dict[str, Any]] = []
+    best: tuple[Fit, Fit, float] | None = None
+    best_pen = np.inf
+    for f2 in shortlist:
+        f1 = first
+        if first.yhat is not None and first.candidate.effect in RESIDUAL_EFFECTS:
+            # joint refit of two residual-domain models: alternate once more
+            f1 = fit_candidate(sig, first.candidate, sig.ef - f2.yhat)
+            f2 = fit_candidate(sig, f2.candidate, sig.ef - f1.yhat)
+            if f1.yhat is None:
+                f1 = first
+        pair_hat = (f1.yhat if f1.yhat is not None else 0.0) + f2.yhat
+        own = [j for j in _own_columns(sig, f2) if j in cols]
+        rel, t, excess = drop_test(sig, target, sig.ef - pair_hat, own) if own else (0, 0, 0)
+        ee_ok, ee_ratio, ee_excess = _ee_significant(sig, f2, f1)
+        # gear play offsets the encoder from the link like a bias: after a backlash the
+        # kinematic residual is no evidence for an encoder offset
+        ee_ok = ee_ok and first.candidate.effect != "backlash"
+        ok = _significant(rel, t, excess) or ee_ok
+        entry = {"effect": f2.candidate.effect, "location": f2.candidate.location,
+                 "relative_drop": rel, "t": t, "excess": excess, "ee_ratio": ee_ratio,
+                 "ee_excess": ee_excess, "significant": ok}
+        if ok:
+            g = _replay_gap(sig, f1.hypothesis.combine(f2.hypothesis), starts, horizon)
+            entry["gap_after"] = g
+            pen = g * (1 + PENALTY * f2.n_params)
+            if g < PAIR_GAIN * first_gap and (best is None or pen < best_pen):
+                best, best_pen = (f1, f2, g), pen
+        log.append(entry)
     if elastic_fit is not None and first.candidate.effect != "link_elasticity":
-        g = gap(rollout_errors(sig, first.hypothesis.combine(elastic_fit.hypothesis), starts,
-                               horizon))
-        if best is None or g < best[1]:
-            best = (elastic_fit, g)
-    return best
-
-
+        g = _replay_gap(sig, first.hypothesis.combine(elastic_fit.hypothesis), starts, horizon)
+        log.append({"effect": "link_elasticity", "location": elastic_fit.candidate.location,
+                    "gap_after": g})
+        if g < SECOND_EFFECT_GAIN * first_gap and (best is None or g < best[2]):
+            best = (first, elastic_fit, g)
+    return best, log

@@ -27,7 +27,7 @@ from simgap.models.robot import Robot
 from simgap.sim2real.candidates import Candidate
 from simgap.sim2real.dataset import Dataset
 from simgap.sim2real.fit import Fit
-from simgap.sim2real.rollout import Hypothesis
+from simgap.sim2real.rollout import Hypothesis, substeps
 from simgap.sim2real.signals import Signals
 
 #: PCD counts whose gap the diagnosis reports (k = 0 is the rigid nominal model).
@@ -71,7 +71,7 @@ def observe(robot: Robot, ds: Dataset, track: float = TRACK,
     model = robot.model()
     data = mujoco.MjData(model)
     n = ds.q.shape[1]
-    nsub = max(1, round(ds.dt / model.opt.timestep))
+    nsub = substeps(model, ds.dt)
     identify._equilibrium(model, data, ds.q[0])
     mass = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, mass)

@@ -4,7 +4,8 @@ Fast fits regress the low-passed inverse-dynamics residual (:mod:`simgap.sim2rea
 on the candidate's signature, which is linear (friction, payload), linear after one
 Gauss-Newton step (sensor bias) or a grid over whole samples (actuator delay), with
 ``scipy.optimize.lsq_linear``; backlash has no closed-form signature and is fitted by
-``scipy.optimize.least_squares`` on multi-step predictions of the plant with backlash.
+``scipy.optimize.least_squares`` on multi-step predictions of the plant with backlash, its
+link side started from an observer (:mod:`simgap.sim2real.motor_side`).
 """
 
 from __future__ import annotations
@@ -14,25 +15,33 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.optimize
 
-from simgap.models.effects import ActuatorDelay, Backlash, JointFriction, Payload, SensorBias
+from simgap.models.effects import ActuatorDelay, JointFriction, Payload, SensorBias
 from simgap.models.effects.base import Effect
 from simgap.sim2real.candidates import Candidate
-from simgap.sim2real.rollout import Hypothesis, rollout_errors, window_starts
-from simgap.sim2real.signals import MAX_DELAY, Signals
+from simgap.sim2real.dynamics import lowpass
+from simgap.sim2real.rollout import Hypothesis
+from simgap.sim2real.signals import MAX_DELAY, Signals, ee_sensitivity, kinematic_residual
 
 #: A parameter is flagged non-identifiable when its signature explains less than this
 #: fraction of the residual's norm scale, or its regressors are this close to collinear.
 MIN_SIGNAL = 1e-6
 MAX_COND = 1e6
-#: Backlash widths tried before the local fit, rad or m; the rotor guess, kg m^2 or kg.
-BACKLASH_GRID = (0.002, 0.005, 0.01, 0.02, 0.04)
-ROTOR_GUESS = 0.01
-#: Speeds (fractions of the joint's speed std) over which dry friction is tried to saturate.
-FRICTION_SMOOTHING = np.array([0.0, 0.005, 0.01, 0.02, 0.05])
-#: A sensor bias beyond this fraction of the joint's range is rejected as implausible.
+#: Friction fit settings. Near zero speed the dry force is unknown (MuJoCo's soft friction
+#: constraint, or a real joint's stick and Stribeck zone, saturates over a small speed that
+#: depends on the joint's inertia and load): rows whose speed is under ``slow`` times the
+#: joint's speed std (or ``noise`` times its encoder's velocity noise) are left out, with
+#: ``pad`` s either side. Residual and regressors are low-passed further at ``cutoff`` Hz
+#: (the residual's acceleration noise grows with frequency, the friction signal sits low). A
+#: coefficient whose standard error exceeds ``max_rel_se`` of its value is flagged.
+FRICTION_SMOOTHING = {"slow": 0.2, "noise": 3.0, "pad": 0.08, "cutoff": 3.0, "max_rel_se": 0.15}
+#: A sensor bias beyond this fraction of the joint's range is rejected as implausible
+#: (``MAX_BIAS_FRACTION_EE`` when it is measured kinematically on ``ee``).
 MAX_BIAS_FRACTION = 0.05
-#: Windows of the training rows used by the backlash fit (0.1 s each).
-BACKLASH_WINDOWS = 40
+MAX_BIAS_FRACTION_EE = 0.25
+#: Every ``EE_ROW_STEP``-th training row enters the bias fit on ``ee``; a joint moves the
+#: end effector (its bias is fitted on ``ee``) above ``EE_MIN_GAIN`` m per rad (or m).
+EE_ROW_STEP = 4
+EE_MIN_GAIN = 1e-3
 
 
 @dataclass
@@ -71,30 +80,77 @@ def _lsq(x: np.ndarray, y: np.ndarray, w: np.ndarray, nonneg: bool) -> tuple[np.
     return res.x, cond
 
 
+def _friction_rows(sig: Signals, j: int) -> np.ndarray:
+    """Training rows of joint ``j`` clear of near-zero speed (see :data:`FRICTION_SMOOTHING`)."""
+    cfg = FRICTION_SMOOTHING
+    qd, tr = sig.qdf[:-1, j], sig.train
+    raw = sig.dataset.qd[:, j]
+    noise = float(np.std(raw - lowpass(raw, sig.dt, 0.2 / sig.dt)))
+    slow = np.abs(qd) < max(cfg["slow"] * float(np.std(qd[tr])), cfg["noise"] * noise)
+    k = int(round(cfg["pad"] / sig.dt))
+    near = np.convolve(slow.astype(float), np.ones(2 * k + 1), "same") > 0.5
+    for rows in (tr & ~near, tr & ~slow, tr):
+        if rows.sum() >= 20:
+            return rows
+    return tr
+
+
+def _relative_se(x: np.ndarray, r: np.ndarray, theta: np.ndarray, dt: float,
+                 cutoff: float) -> np.ndarray:
+    """Standard error of ``theta`` over ``|theta|`` for band-limited residuals ``r``.
+
+    Rows low-passed at ``cutoff`` Hz carry ``2 cutoff`` independent samples per second.
+    """
+    m, p = x.shape
+    n_eff = m * dt * 2.0 * cutoff
+    if n_eff <= p + 1:
+        return np.full(p, np.inf)
+    gram = x.T @ x
+    if np.linalg.matrix_rank(gram) < p:
+        return np.full(p, np.inf)
+    sigma2 = float(np.mean(r**2)) * n_eff / (n_eff - p)
+    cov = sigma2 * np.linalg.inv(gram) * (m / n_eff)
+    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    with np.errstate(divide="ignore"):
+        return np.where(np.abs(theta) > 0, se / np.abs(theta), np.inf)
+
+
 def fit_friction(sig: Signals, target: np.ndarray, joint: str) -> Fit:
-    """Coulomb and viscous friction on ``joint``: ``e_j = c sign(qd_j) + v qd_j``."""
+    """Coulomb and viscous friction on ``joint``: ``e_j = c sign(qd_j) + v qd_j``.
+
+    Fitted (``c, v >= 0``) after a further low-pass, on the training rows clear of
+    near-zero speed (where the dry force has not saturated); a coefficient is flagged
+    non-identifiable when its standard error exceeds ``max_rel_se`` of it (the run does
+    not excite it above the noise). See :data:`FRICTION_SMOOTHING`.
+    """
+    cfg = FRICTION_SMOOTHING
     j = sig.nominal.robot.joint_names.index(joint)
     qd = sig.qdf[:-1, j]
     # implicitfast integrates joint damping implicitly: the damper acts on qd_{k+1}.
     qd_next = sig.qdf[1:, j]
-    tr = sig.train
-    best = None
-    # MuJoCo's (and a real joint's) dry friction saturates over a small speed: try a few.
-    for v0 in FRICTION_SMOOTHING * max(float(np.std(qd[tr])), 1e-9):
-        dry = np.sign(qd) if v0 == 0 else np.clip(qd / v0, -1.0, 1.0)
-        xv = np.stack([sig.lp(dry), sig.lp(qd_next)], axis=1)
-        th, cd = _lsq(xv[tr], target[tr, j], np.ones(tr.sum()), nonneg=True)
-        sse = float(np.sum((target[tr, j] - xv[tr] @ th) ** 2))
-        if best is None or sse < best[0]:
-            best = (sse, xv, th, cd)
-    _, x, theta, cond = best
+    x = np.stack([sig.lp(np.sign(qd)), sig.lp(qd_next)], axis=1)
+    fc = min(float(cfg["cutoff"]), sig.cutoff)
+    x2 = lowpass(x, sig.dt, fc)
+    y2 = lowpass(target[:, j], sig.dt, fc)
+    rows = _friction_rows(sig, j)
+    theta, cond = _lsq(x2[rows], y2[rows], np.ones(int(rows.sum())), nonneg=True)
+    rel = _relative_se(x2[rows], y2[rows] - x2[rows] @ theta, theta, sig.dt, fc)
+    moving = float(np.std(qd[sig.train])) > 1e-6 and cond < MAX_COND
+    ident = {key: bool(moving and rel[i] <= cfg["max_rel_se"])
+             for i, key in enumerate(("coulomb", "viscous"))}
     yhat = np.zeros_like(target)
     yhat[:, j] = x @ theta
-    ident = cond < MAX_COND and np.std(qd[tr]) > 1e-6
-    eff = JointFriction(location=joint, coulomb=float(theta[0]), viscous=float(theta[1]))
-    return Fit(Candidate("joint_friction", joint), {"coulomb": float(theta[0]),
-               "viscous": float(theta[1])}, {"coulomb": ident, "viscous": ident}, 2, yhat,
-               Hypothesis((eff,), label=f"joint_friction:{joint}"), eff)
+    params = {"coulomb": float(theta[0]), "viscous": float(theta[1])}
+    eff = JointFriction(location=joint, **params)
+    fit = Fit(Candidate("joint_friction", joint), params, ident, 2, yhat,
+              Hypothesis((eff,), label=f"joint_friction:{joint}"), eff)
+    for i, key in enumerate(("coulomb", "viscous")):
+        if not ident[key]:
+            se = f"{rel[i]:.0%}" if rel[i] < 10 else "over 1000%"
+            fit.notes.append(f"{key} friction on {joint} is not identifiable from this run: its "
+                             f"standard error is {se} of the estimate (the run does not "
+                             "excite it above the noise)")
+    return fit
 
 
 def fit_payload(sig: Signals, target: np.ndarray, cand: Candidate) -> Fit:
@@ -112,8 +168,30 @@ def fit_payload(sig: Signals, target: np.ndarray, cand: Candidate) -> Fit:
                Hypothesis((eff,), label=f"payload:{cand.location}"), eff)
 
 
+def _bias_from_ee(sig: Signals, joint: int, rows: np.ndarray) -> float:
+    """Encoder offset of ``joint`` from the measured ``ee``: Gauss-Newton on FK(q - b)."""
+    b = 0.0
+    delta = 1e-4
+    for _ in range(4):
+        vec = np.zeros(sig.n)
+        vec[joint] = b
+        r = kinematic_residual(sig, vec, rows).ravel()
+        vec[joint] = b + delta
+        jac = (r - kinematic_residual(sig, vec, rows).ravel()) / delta
+        step = float(jac @ r / max(float(jac @ jac), 1e-300))
+        b += step
+        if abs(step) < 1e-9:
+            break
+    return b
+
+
 def fit_bias(sig: Signals, target: np.ndarray, joint: str) -> Fit:
-    """Encoder offset on ``joint``: the true position is ``q - b``; two Gauss-Newton steps."""
+    """Encoder offset on ``joint``: the true position is ``q - b``.
+
+    With a measured ``ee`` on which ``joint`` acts, ``b`` comes from the kinematic residual
+    (Gauss-Newton on ``ee - FK(q - b)``, training rows), which no other rigid-body effect
+    moves; otherwise from the inverse-dynamics residual (two Gauss-Newton steps).
+    """
     nm = sig.nominal
     j = nm.robot.joint_names.index(joint)
     tr = sig.train
@@ -129,16 +207,27 @@ def fit_bias(sig: Signals, target: np.ndarray, joint: str) -> Fit:
     d1 = sig_at(delta) / delta
     x = (d1[tr] * w).ravel()[:, None]
     strength = float(np.linalg.norm(x)) / np.sqrt(x.shape[0])
-    ident = strength > 1e-4
-    b, _ = _lsq(x, (target[tr] * w).ravel(), np.ones(x.shape[0]), nonneg=False)
-    b = float(b[0])
-    yhat = sig_at(b) if b else np.zeros_like(target)
-    if ident and b:
-        step, _ = _lsq(x, ((target - yhat)[tr] * w).ravel(), np.ones(x.shape[0]), nonneg=False)
-        b += float(step[0])
-        yhat = sig_at(b)
+    ident_dyn = strength > 1e-4
+    rows = np.flatnonzero(tr)[::EE_ROW_STEP]
+    ee_gain = float(ee_sensitivity(sig, rows[::10])[j]) if sig.has_ee else 0.0
+    from_ee = ee_gain > EE_MIN_GAIN
+    if from_ee:
+        b = _bias_from_ee(sig, j, rows)
+        yhat = sig_at(b) if b else np.zeros_like(target)
+    else:
+        b, _ = _lsq(x, (target[tr] * w).ravel(), np.ones(x.shape[0]), nonneg=False)
+        b = float(b[0])
+        yhat = sig_at(b) if b else np.zeros_like(target)
+        if ident_dyn and b:
+            step, _ = _lsq(x, ((target - yhat)[tr] * w).ravel(), np.ones(x.shape[0]),
+                           nonneg=False)
+            b += float(step[0])
+            yhat = sig_at(b)
+    ident = ident_dyn or from_ee
+    if not ident:
+        b, yhat = 0.0, np.zeros_like(target)
     lo, hi = nm.robot.chain.actuated[j].range
-    implausible = abs(b) > MAX_BIAS_FRACTION * (hi - lo)
+    implausible = abs(b) > (MAX_BIAS_FRACTION_EE if from_ee else MAX_BIAS_FRACTION) * (hi - lo)
     if implausible:
         b, yhat = 0.0, np.zeros_like(target)
     bias = np.zeros(sig.n)
@@ -147,11 +236,16 @@ def fit_bias(sig: Signals, target: np.ndarray, joint: str) -> Fit:
     fit = Fit(Candidate("sensor_bias", joint), {"bias": b}, {"bias": ident}, 1, yhat,
               Hypothesis(bias=bias, label=f"sensor_bias:{joint}"), eff)
     if implausible:
-        fit.notes.append(f"the fitted bias exceeds {MAX_BIAS_FRACTION:.0%} of {joint}'s range: "
+        lim = MAX_BIAS_FRACTION_EE if from_ee else MAX_BIAS_FRACTION
+        fit.notes.append(f"the fitted bias exceeds {lim:.0%} of {joint}'s range: "
                          "rejected as implausible")
+    if from_ee:
+        fit.notes.append(f"{joint}'s bias fitted on the measured end-effector position")
     if not ident:
+        what = "q, qd, u" + (" or ee (it does not move the end effector)" if sig.has_ee
+                             else " (and the run has no 'ee' column)")
         fit.notes.append(f"the dynamics do not depend on {joint}'s position: its bias is not "
-                         "identifiable from q, qd, u")
+                         f"identifiable from {what}")
     return fit
 
 
@@ -181,40 +275,38 @@ def fit_delay(sig: Signals, target: np.ndarray, location: str) -> Fit:
                yhat, Hypothesis(shift=shift, label=f"actuator_delay:{location}"), eff)
 
 
-def fit_backlash(sig: Signals, joint: str, base: Hypothesis | None = None) -> Fit:
-    """Gear play on ``joint``: width and rotor inertia by multi-step least squares."""
-    horizon = int(round(0.1 / sig.dt))
-    starts = window_starts(sig, sig.train, horizon)
-    if len(starts) > BACKLASH_WINDOWS:
-        starts = starts[np.linspace(0, len(starts) - 1, BACKLASH_WINDOWS).astype(int)]
-    base = base or Hypothesis()
+def fit_backlash(sig: Signals, joint: str) -> Fit:
+    """Gear play on ``joint``: :func:`simgap.sim2real.motor_side.fit_backlash`."""
+    from simgap.sim2real import motor_side  # it imports Fit from here
 
-    def hyp(width: float, rotor: float) -> Hypothesis:
-        eff = Backlash(location=joint, width=width, rotor=rotor)
-        return base.combine(Hypothesis((eff,), label=f"backlash:{joint}"))
+    return motor_side.fit_backlash(sig, joint)
 
-    def resid(x: np.ndarray) -> np.ndarray:
-        return rollout_errors(sig, hyp(float(np.exp(x[0])), float(np.exp(x[1]))), starts,
-                              horizon).ravel()
 
-    grid = [(np.sum(resid(np.log([wd, ROTOR_GUESS])) ** 2), wd) for wd in BACKLASH_GRID]
-    w0 = min(grid)[1]
-    sol = scipy.optimize.least_squares(resid, np.log([w0, ROTOR_GUESS]), method="trf",
-                                       diff_step=0.05, max_nfev=20, x_scale=1.0)
-    width, rotor = (float(v) for v in np.exp(sol.x))
-    jac = sol.jac
-    sv = np.linalg.svd(jac, compute_uv=False) if jac.size else np.zeros(2)
-    ident_r = bool(sv[-1] > 1e-3 * sv[0]) if sv[0] > 0 else False
-    eff = Backlash(location=joint, width=width, rotor=rotor)
-    fit = Fit(Candidate("backlash", joint), {"width": width, "rotor": rotor},
-              {"width": bool(sv[0] > 0), "rotor": ident_r}, 2, None,
-              Hypothesis((eff,), label=f"backlash:{joint}"), eff)
-    return fit
+def fit_friction_all(sig: Signals, target: np.ndarray) -> Fit:
+    """Coulomb and viscous friction on every controlled joint, each its own pair.
+
+    Parameters ``coulomb_<joint>`` and ``viscous_<joint>`` (N m, N m s/rad; N, N s/m);
+    ``2 n`` fitted parameters (the complexity penalty counts them all).
+    """
+    names = sig.nominal.robot.joint_names
+    fits = [fit_friction(sig, target, j) for j in names]
+    yhat = np.sum([f.yhat for f in fits], axis=0)
+    params, ident = {}, {}
+    for name, f in zip(names, fits, strict=True):
+        for key in ("coulomb", "viscous"):
+            params[f"{key}_{name}"] = f.parameters[key]
+            ident[f"{key}_{name}"] = f.identifiable[key]
+    effects = tuple(f.effect for f in fits)
+    return Fit(Candidate("joint_friction", "all"), params, ident, 2 * len(names), yhat,
+               Hypothesis(effects, label="joint_friction:all"), effects[0],
+               ["friction on every joint: parameters coulomb_<joint>, viscous_<joint>"])
 
 
 def fit_candidate(sig: Signals, cand: Candidate, target: np.ndarray | None = None) -> Fit:
     """Fit one candidate to ``target`` (default: the run's low-passed residual)."""
     target = sig.ef if target is None else target
+    if cand.effect == "joint_friction" and cand.location == "all":
+        return fit_friction_all(sig, target)
     if cand.effect == "joint_friction":
         return fit_friction(sig, target, cand.location)
     if cand.effect == "payload":
@@ -259,16 +351,9 @@ def rattling(sig: Signals) -> str | None:
 
 
 def fit_backlash_rattle(sig: Signals, joint: str) -> Fit:
-    """Gear play from a rattling joint: width = spread of its encoder's high-passed position."""
-    j = sig.nominal.robot.joint_names.index(joint)
-    q = sig.dataset.q[:, j]
-    hp = q - sig.lp(q)
-    lo, hi = np.quantile(hp, [0.002, 0.998])
-    width = float(hi - lo)
-    eff = Backlash(location=joint, width=width, rotor=ROTOR_GUESS)
-    fit = Fit(Candidate("backlash", joint), {"width": width}, {"width": True, "rotor": False},
-              1, None, Hypothesis((eff,), label=f"backlash:{joint}"), eff)
+    """Gear play on a rattling joint: :func:`fit_backlash`, with a note on the rattle."""
+    fit = fit_backlash(sig, joint)
     fit.notes.append(f"{joint} rattles (its encoder moves faster than the nominal load allows): "
-                     "the motor side oscillates in the play; width from the spread of its "
-                     "high-passed position, rotor inertia not identifiable from q, qd, u")
+                     "the motor side oscillates in the play, which no replay follows sample "
+                     "by sample; the width is then poorly determined")
     return fit

@@ -39,6 +39,10 @@ def _hypothesis(ds: Dataset, result: dict[str, Any], sig: Signals) -> Hypothesis
         bias = np.zeros(len(names))
         bias[names.index(loc)] = params["bias"]
         return Hypothesis(bias=bias)
+    if eff == "joint_friction" and loc == "all":  # per-joint coefficients coulomb_<joint>
+        return Hypothesis(tuple(parse_spec(f"joint_friction:{n}:coulomb={params[f'coulomb_{n}']!r},"
+                                           f"viscous={params[f'viscous_{n}']!r}", robot)
+                                for n in names))
     spec = f"{eff}:{loc}:" + ",".join(f"{k}={v!r}" for k, v in params.items())
     return Hypothesis((parse_spec(spec, robot),))
 

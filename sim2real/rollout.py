@@ -23,6 +23,17 @@ HORIZON = 0.1
 DIVERGED = 10.0
 
 
+def substeps(model: mujoco.MjModel, dt: float) -> int:
+    """Physics steps per sample of ``dt`` s; sets ``model``'s timestep to ``dt / substeps``.
+
+    The model's own timestep is an upper bound: a 1 kHz run on a 2 ms model is replayed
+    at 1 ms (one step per sample), a 300 Hz run at 1.67 ms (two steps per sample).
+    """
+    n_sub = max(1, int(np.ceil(dt / model.opt.timestep - 1e-9)))
+    model.opt.timestep = dt / n_sub
+    return n_sub
+
+
 @dataclass(frozen=True)
 class Hypothesis:
     """A model to replay: effects compiled into the plant, a delay and a bias per joint.
@@ -53,8 +64,10 @@ class Hypothesis:
         shift = _add(self.shift, other.shift)
         bias = _add(self.bias, other.bias)
         keep = self if self.robot is not None else other
+        # an observer's state (a replaced robot's, or a backlash's link side) is kept
+        hidden = keep.hidden if keep.hidden is not None else (self.hidden or other.hidden)
         return Hypothesis(self.effects + other.effects, shift, bias,
-                          f"{self.label}+{other.label}", keep.robot, keep.hidden)
+                          f"{self.label}+{other.label}", keep.robot, hidden)
 
 
 def _add(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:
@@ -80,12 +93,23 @@ def window_starts(sig: Signals, mask: np.ndarray, horizon: int) -> np.ndarray:
 
 
 def rollout_errors(sig: Signals, hyp: Hypothesis, starts: np.ndarray,
-                   horizon: int) -> np.ndarray:
-    """Prediction errors ``(W, horizon, n)`` of ``hyp`` (rad or m), window by window."""
+                   horizon: int, with_ee: bool = False) -> np.ndarray:
+    """Prediction errors ``(W, horizon, n)`` of ``hyp`` (rad or m), window by window.
+
+    Args:
+        sig: the run.
+        hyp: the model to replay.
+        starts: window start rows.
+        horizon: samples per window.
+        with_ee: when the run measured ``ee``, append the end-effector position errors
+            (m, world x y z of the replayed ``ee`` body minus the low-passed measured ``ee``)
+            as three more columns: ``(W, horizon, n + 3)``.
+
+    """
     robot = hyp.robot or sig.nominal.robot
     plant = Plant(robot, hyp.effects)
     n = sig.n
-    n_sub = max(1, int(round(sig.dt / plant.model.opt.timestep)))
+    n_sub = substeps(plant.model, sig.dt)
     u_all = sig.dataset.u
     if hyp.shift is not None and np.any(hyp.shift):
         u_all = u_all.copy()
@@ -95,13 +119,15 @@ def rollout_errors(sig: Signals, hyp: Hypothesis, starts: np.ndarray,
             u_all[:k, j] = 0.0
     bias = np.zeros(n) if hyp.bias is None else hyp.bias
     qf, qdf = sig.qf, sig.qdf
-    out = np.zeros((len(starts), horizon, n))
+    ee = sig.eef if with_ee and sig.has_ee else None
+    out = np.zeros((len(starts), horizon, n + (3 if ee is not None else 0)))
     qidx = plant.qpos_idx
     rng = np.random.default_rng(0)
     previous = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(_quiet)
     try:
-        _replay(plant, starts, horizon, u_all, bias, qf, qdf, qidx, n_sub, rng, out, hyp.hidden)
+        _replay(plant, starts, horizon, u_all, bias, qf, qdf, qidx, n_sub, rng, out, hyp.hidden,
+                ee)
     finally:
         mujoco.set_mju_user_warning(previous)
     return out
@@ -114,21 +140,28 @@ def _quiet(msg: str) -> None:
 def _replay(plant: Plant, starts: np.ndarray, horizon: int, u_all: np.ndarray, bias: np.ndarray,
             qf: np.ndarray, qdf: np.ndarray, qidx: np.ndarray, n_sub: int,
             rng: np.random.Generator, out: np.ndarray,
-            hidden: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+            hidden: tuple[np.ndarray, np.ndarray] | None = None,
+            ee: np.ndarray | None = None) -> None:
     data = plant.data
     m = plant.model
+    n = qidx.size
+    ee_xpos = data.xpos[m.body("ee").id] if ee is not None else None
     free_q = np.setdiff1d(np.arange(m.nq), qidx)
     free_v = np.setdiff1d(np.arange(m.nv), plant.qvel_idx)
     for w, s in enumerate(starts):
         mujoco.mj_resetData(plant.model, data)
-        if hidden is not None:
+        plant.set_state(qf[s] - bias, qdf[s])
+        if hidden is not None:  # after set_state: it would centre a backlash's link side
             data.qpos[free_q] = hidden[0][s, free_q]
             data.qvel[free_v] = hidden[1][s, free_v]
-        plant.set_state(qf[s] - bias, qdf[s])
+            mujoco.mj_forward(m, data)
         plant.reset(rng)
         for k in range(horizon):
             plant.step(u_all[s + k], n_sub)
-            out[w, k] = data.qpos[qidx] + bias - qf[s + k + 1]
+            out[w, k, :n] = data.qpos[qidx] + bias - qf[s + k + 1]
+            if ee is not None:
+                mujoco.mj_kinematics(m, data)
+                out[w, k, n:] = ee_xpos - ee[s + k + 1]
         if not np.isfinite(out[w]).all() or np.abs(out[w]).max() > DIVERGED:
             out[w] = np.clip(np.nan_to_num(out[w], nan=DIVERGED), -DIVERGED, DIVERGED)
 

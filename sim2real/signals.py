@@ -34,6 +34,15 @@ class Signals:
             comparison and start states.
         train, test: boolean row masks; the first ``skip`` rows are in neither.
         scale: per-joint torque scale (the actuator limit), for the weighted fits.
+        ee: measured end-effector position (T, 3), m, or ``None`` (no ``ee`` column).
+        eef: ``ee`` low-passed like :attr:`qf` (T, 3), or ``None``.
+        ee_fk: nominal forward kinematics of the measured ``q`` (T, 3), or ``None``.
+        ee_res: kinematic residual ``ee - ee_fk`` low-passed like :attr:`qf` (T, 3), m,
+            or ``None``.
+        ee_lever: the robot's largest lever, m per rad (or per m): the largest RMS
+            ``|dFK/dq_j|`` over the joints; ee errors divided by it are joint-like.
+        ee_noise: noise floor of the kinematic residual ``ee - ee_fk`` after the low-pass,
+            m (RMS per axis, estimated from its high-frequency part), 0 without ``ee``.
 
     """
 
@@ -53,6 +62,12 @@ class Signals:
     test: np.ndarray
     skip: int
     scale: np.ndarray
+    ee: np.ndarray | None = None
+    eef: np.ndarray | None = None
+    ee_fk: np.ndarray | None = None
+    ee_res: np.ndarray | None = None
+    ee_noise: float = 0.0
+    ee_lever: float = 1.0
 
     def lp(self, x: np.ndarray) -> np.ndarray:
         """The same low-pass as :attr:`ef`, along axis 0."""
@@ -62,6 +77,32 @@ class Signals:
     def n(self) -> int:
         """Number of controlled joints."""
         return self.q.shape[1]
+
+    @property
+    def has_ee(self) -> bool:
+        """Whether the run measured the end-effector position."""
+        return self.ee is not None
+
+
+def forward_kinematics(nominal: NominalModel, q: np.ndarray) -> np.ndarray:
+    """Nominal end-effector world position of rows of ``q`` (T, n) -> (T, 3), m."""
+    f = nominal._mapped("ee", nominal.model.ee_position, q.shape[0])
+    return np.asarray(f(q.T)).T
+
+
+def ee_noise_floor(resid: np.ndarray, dt: float, cutoff: float) -> float:
+    """RMS noise (m) the low-pass at ``cutoff`` leaves of white noise in ``resid`` (T, 3).
+
+    The part of ``resid`` above twice the cutoff is taken as white noise (the kinematic
+    residual of a rigid, unbiased model is noise only); its level is scaled to the band
+    the low-pass keeps. A median absolute deviation keeps it robust to outliers.
+    """
+    hp = resid - lowpass(resid, dt, 2 * cutoff)
+    sigma = 1.4826 * np.median(np.abs(hp - np.median(hp, axis=0)), axis=0)
+    nyq = 0.5 / dt
+    kept = min(1.0, 2 * cutoff / nyq)
+    white = sigma / np.sqrt(max(1.0 - kept, 1e-3))
+    return float(np.sqrt(np.mean(white**2 * kept)))
 
 
 def prepare(ds: Dataset, nominal: NominalModel) -> Signals:
@@ -89,8 +130,95 @@ def prepare(ds: Dataset, nominal: NominalModel) -> Signals:
     held = (idx // block) % HOLDOUT_EVERY == HOLDOUT_EVERY - 1
     valid = idx >= skip
     valid[-5:] = False
-    return Signals(
+    ee = eef = ee_fk = ee_res = None
+    ee_noise = 0.0
+    if ds.ee is not None:
+        ee = np.asarray(ds.ee, float)
+        eef = lowpass(ee, dt, 2 * cutoff)
+        ee_fk = forward_kinematics(nominal, ds.q)
+        ee_res = lowpass(ee - ee_fk, dt, 2 * cutoff)
+        ee_noise = ee_noise_floor(ee - ee_fk, dt, cutoff)
+    out = Signals(
         ds, nominal, dt, cutoff, ds.q[:-1], ds.qd[:-1], ds.u[:-1], a, e,
         lowpass(e, dt, cutoff), lowpass(ds.q, dt, 2 * cutoff), lowpass(ds.qd, dt, 2 * cutoff),
-        valid & ~held, valid & held, skip, nominal.effort.copy(),
+        valid & ~held, valid & held, skip, nominal.effort.copy(), ee, eef, ee_fk, ee_res,
+        ee_noise,
     )
+    if ee is not None:
+        rows = np.arange(0, ds.q.shape[0], max(1, ds.q.shape[0] // 200))
+        out.ee_lever = float(max(np.max(ee_sensitivity(out, rows)), 1e-6))
+    return out
+
+
+def kinematic_residual(sig: Signals, bias: np.ndarray | None = None,
+                       rows: np.ndarray | None = None) -> np.ndarray:
+    """``ee - FK(q - bias)`` (m) on ``rows`` of the run (default all), unfiltered.
+
+    Raises:
+        ValueError: if the run has no ``ee`` column.
+
+    """
+    if sig.ee is None:
+        raise ValueError("the run has no 'ee' column: no kinematic residual")
+    rows = np.arange(sig.ee.shape[0]) if rows is None else rows
+    q = sig.dataset.q[rows]
+    if bias is not None:
+        q = q - bias
+    return sig.ee[rows] - forward_kinematics(sig.nominal, q)
+
+
+def ee_sensitivity(sig: Signals, rows: np.ndarray, delta: float = 1e-4) -> np.ndarray:
+    """Per joint: RMS over ``rows`` of ``|dFK/dq_j|`` (m/rad or m/m), 0 without ``ee``."""
+    q = sig.dataset.q[rows]
+    f0 = forward_kinematics(sig.nominal, q)
+    out = np.zeros(sig.n)
+    for j in range(sig.n):
+        qj = q.copy()
+        qj[:, j] += delta
+        out[j] = np.sqrt(np.mean(np.sum((forward_kinematics(sig.nominal, qj) - f0) ** 2, 1)))
+    return out / delta
+
+
+def ee_explained(sig: Signals, bias: np.ndarray,
+                 base: np.ndarray | None = None) -> tuple[float, float]:
+    """Held-out kinematic residual ratio with ``bias`` over with ``base``, and its significance.
+
+    Args:
+        sig: the run.
+        bias: per-joint encoder offsets tested, rad or m.
+        base: the offsets it is compared with (default none).
+
+    Returns:
+        ``(ratio, excess)``: the mean squared low-passed kinematic residual on the held-out
+        rows with ``bias`` over with ``base``, and the part it removes over the noise
+        floor's (``(ms_base - ms_bias) / (3 ee_noise**2)``); ``(1, 0)`` without ``ee``.
+
+    """
+    if sig.ee is None:
+        return 1.0, 0.0
+    rows = np.flatnonzero(sig.test)
+
+    def ms(b: np.ndarray | None) -> float:
+        if b is None or not np.any(b):
+            r = sig.ee_res[rows]
+        else:
+            r = lowpass(kinematic_residual(sig, b), sig.dt, 2 * sig.cutoff)[rows]
+        return float(np.mean(np.sum(r**2, 1)))
+
+    ms0, ms1 = ms(base), ms(bias)
+    floor = max(sig.ee_noise, 1e-9) ** 2 * 3
+    return ms1 / max(ms0, 1e-300), (ms0 - ms1) / floor
+
+
+def residual_noise_floor(sig: Signals) -> np.ndarray:
+    """Per joint: mean square (N m or N, squared) of the noise the low-pass leaves in ``ef``.
+
+    The residual's noise is dominated by the differentiated velocity noise of the
+    acceleration, whose spectrum rises as ``f**2``: its level is estimated from the part
+    of the raw residual ``e`` above twice the cutoff (robust median absolute deviation)
+    and scaled to the band the low-pass keeps (``(f_c / f_nyq)**3`` of the total).
+    """
+    hp = sig.e - lowpass(sig.e, sig.dt, 2 * sig.cutoff)
+    sigma = 1.4826 * np.median(np.abs(hp - np.median(hp, axis=0)), axis=0)
+    kept = min(1.0, sig.cutoff / (0.5 / sig.dt))
+    return sigma**2 / max(1.0 - (2 * kept) ** 3, 1e-3) * kept**3

@@ -10,7 +10,8 @@ Two residuals of the nominal model driven by the recorded inputs:
 Regimes, per joint: speed (thirds of ``|qd_j|``), acceleration (below / above the median
 ``|a_j|``), gravity load (below / above the median ``|g_j(q)|``), velocity reversals
 (``|qd_j|`` under 5 % of its peak), frequency bands of the residual's spectrum. Contact
-is not in a section 4 file, so it is reported as not measured.
+is not in a section 4 file, so it is reported as not measured. With an ``ee`` column, the
+kinematic residual ``ee - FK(q)`` (a constant part is an encoder offset) is reported too.
 """
 
 from __future__ import annotations
@@ -46,7 +47,9 @@ def localise(sig: Signals) -> dict[str, Any]:
     grav = sig.nominal.gravity(sig.q[rows])
     horizon = int(round(HORIZON / sig.dt))
     starts = window_starts(sig, rows, horizon)
-    errs = rollout_errors(sig, Hypothesis(), starts, horizon)
+    errs = rollout_errors(sig, Hypothesis(), starts, horizon, with_ee=True)
+    ee_errs = errs[:, :, sig.n:]
+    errs = errs[:, :, :sig.n]
     freqs, psd = scipy.signal.welch(sig.e[rows], fs=1.0 / sig.dt, nperseg=min(1024, rows.sum()),
                                     axis=0)
     total_ms = np.mean(e[rows] ** 2 / sig.scale**2, axis=0)
@@ -76,14 +79,27 @@ def localise(sig: Signals) -> dict[str, Any]:
             "frequency_band": bands,
         }
     worst = max(names, key=lambda n: joints[n]["share"])
+    out_ee: Any = "not measured (the run has no 'ee' column)"
+    if sig.has_ee:
+        rows_t = np.flatnonzero(rows)
+        res = sig.ee_res[rows_t]
+        out_ee = {
+            "kinematic_residual_rms": [_rms(res[:, i]) for i in range(3)],
+            "kinematic_residual_mean": [float(np.mean(res[:, i])) for i in range(3)],
+            "noise_floor": sig.ee_noise,
+            "multi_step_position_rms": gap(ee_errs),
+        }
     return {
         "units": {"frequency_band": "N m (N), unfiltered residual RMS per band",
                   "torque_rms": "N m (N for slides), inverse-dynamics residual low-passed at "
                                 f"{sig.cutoff:g} Hz",
                   "one_step_velocity_rms": "rad/s (m/s)",
-                  "multi_step_position_rms": f"rad (m), open loop over {HORIZON:g} s"},
+                  "multi_step_position_rms": f"rad (m), open loop over {HORIZON:g} s",
+                  "ee": "m, world x y z: kinematic residual ee - FK(q) low-passed (RMS, mean), "
+                        "its noise floor, and the open-loop ee prediction error"},
         "joints": joints,
         "largest_share": worst,
         "multi_step_position_rms": gap(errs),
         "contact": "not measured (a section 4 file has no contact signal)",
+        "ee": out_ee,
     }

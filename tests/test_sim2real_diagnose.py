@@ -52,3 +52,19 @@ def test_rattling_backlash_is_named_and_located(arm6) -> None:
     ds = record(arm6, ("backlash:q1:width=0.01",), seconds=SECONDS, seed=1, **NOISE)
     out = diagnose(ds, two_effects=False)
     assert (out["effect"], out["location"]) == ("backlash", "q1")
+
+
+def test_where_reports_the_kinematic_offset_of_a_bias(arm6) -> None:
+    """With ``ee``, ``where`` shows a q1 encoder offset as a mean kinematic residual."""
+    import numpy as np
+
+    from simgap.sim2real.dynamics import NominalModel
+    from simgap.sim2real.signals import prepare
+    from simgap.sim2real.where import localise
+
+    nominal = NominalModel(arm6)
+    biased = localise(prepare(record(arm6, ("sensor_bias:q1:bias=0.02",), seconds=4.0, seed=2,
+                                     **NOISE), nominal))["ee"]
+    clean = localise(prepare(record(arm6, (), seconds=4.0, seed=2, **NOISE), nominal))["ee"]
+    offset = np.linalg.norm(biased["kinematic_residual_mean"])
+    assert offset > 50 * max(clean["noise_floor"], np.linalg.norm(clean["kinematic_residual_mean"]))

@@ -1,0 +1,436 @@
+"""Motor-side effects fitted by simulation: ``backlash`` and ``joint_elasticity``.
+
+Both split a controlled joint into a motor side, which the encoder reads, and a link side,
+which nothing measures. An open-loop replay started with the link where the nominal model
+puts it (on the motor: play centred, spring relaxed) is wrong from its first step, so each
+window's link side starts from an estimate:
+
+* ``observer``: the hypothesis plant run through the whole recording on the recorded
+  commands, its controlled (motor) joints pulled a fraction :data:`OBSERVER_GAIN` of the way
+  onto the measured ``q, qd`` every sample; the link side follows through the coupling.
+  Good where the link is light or floats in the play (wrist joints).
+* ``preroll``: at each window start, the link is tried at each loaded equilibrium
+  (backlash: pressed against either end of the play; elasticity: the spring deflected so
+  that motor and link accelerate alike), each candidate is replayed open loop over the
+  :data:`PREROLL` s before the window, and the one that best follows the measured encoders
+  gives the link's offset from the motor. Good where the coupling carries a heavy load,
+  whose small contact penetration (or deflection) the noisy encoder cannot pin.
+* ``hybrid``: the same choice with the observer's estimate as one more candidate.
+
+The parameters (log scale) minimise a Cauchy-robust cost (a burst of rattle that no model
+replays weighs little) of the open-loop position errors of :data:`FIT_WINDOWS` training
+windows of :data:`~simgap.sim2real.rollout.HORIZON` s (the first :data:`SETTLE` s skipped):
+the best point of a grid, in each mode, then a bounded line search on the first parameter
+(width, stiffness) and ``scipy.optimize.least_squares`` on all. The mode kept is the one
+whose training windows' mean squared error (the diagnosis' gap) is least, leaving out the
+:data:`TRIM` of the windows that even the best mode predicts worst. A parameter is flagged
+non-identifiable when its linearised standard error (windows counted as the independent
+observations) exceeds :data:`MAX_REL_SE` (relative).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import scipy.optimize
+
+from simgap.models.effects import Backlash, Plant
+from simgap.models.effects.base import Effect
+from simgap.models.effects.joint_elasticity import JointElasticity
+from simgap.sim2real.candidates import Candidate
+from simgap.sim2real.fit import Fit
+from simgap.sim2real.rollout import (
+    DIVERGED,
+    HORIZON,
+    Hypothesis,
+    gap,
+    rollout_errors,
+    substeps,
+    window_starts,
+)
+from simgap.sim2real.signals import Signals
+
+#: Fraction of the measured-minus-observer state the observer adds every sample.
+OBSERVER_GAIN = 0.3
+#: Open-loop replay before each window that picks the link's start state, s.
+PREROLL = 0.05
+#: Training windows the fits replay.
+FIT_WINDOWS = 40
+#: Backlash widths of the starting grid, rad or m; the rotor guess, kg m^2 or kg.
+WIDTH_GRID = tuple(np.geomspace(5e-4, 0.1, 11))
+ROTOR_GUESS = 0.01
+#: Joint elasticity grid: natural frequencies of the link on the spring (Hz), damping ratio
+#: and rotor as a fraction of the link's inertia.
+ELASTIC_FREQS = tuple(np.geomspace(2.0, 80.0, 9))
+ELASTIC_ZETA = 0.05
+ELASTIC_ROTOR_FRACTIONS = (0.02, 0.15)
+#: Line search on the first parameter (log tolerance, iterations), then function
+#: evaluations of the ``least_squares`` refinement (each replays every fit window).
+LINE_XATOL = 0.01
+LINE_ITER = 10
+MAX_NFEV = 6
+#: A parameter whose relative standard error exceeds this is flagged non-identifiable.
+MAX_REL_SE = 0.15
+#: Largest contact penetration / spring deflection the equilibrium search tries, in units of
+#: the joint's torque limit over the stiffness (elasticity) or rad / m (backlash).
+MAX_PENETRATION = 0.05
+MODES = ("observer", "preroll", "hybrid")
+#: Share of the fit windows that no mode predicts well (a burst of rattle) left out when
+#: the mode is chosen.
+TRIM = 0.1
+#: Smallest Cauchy loss scale, rad or m (about an encoder's noise).
+SCALE_FLOOR = 1e-5
+#: The fits skip the run's first seconds: a recording may start with the link in the middle
+#: of the play or the spring relaxed, a transient no window start estimate captures.
+SETTLE = 0.5
+
+
+@dataclass(frozen=True)
+class _Sides:
+    """Addresses of one split joint in the plant's ``qpos`` / ``qvel``."""
+
+    mq: int
+    mv: int
+    lq: int
+    lv: int
+
+
+def _sides(plant: Plant, joint: str) -> _Sides:
+    m = plant.model
+    j = plant.robot.joint_names.index(joint)
+    link = m.joint(f"{joint}_link").id
+    return _Sides(int(plant.qpos_idx[j]), int(plant.qvel_idx[j]), int(m.jnt_qposadr[link]),
+                  int(m.jnt_dofadr[link]))
+
+
+def observe(plant: Plant, sig: Signals, gain: float = OBSERVER_GAIN,
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Observer state ``(qpos (T, nq), qvel (T, nv))`` of ``plant`` along the run.
+
+    Every sample the controlled joints are moved ``gain`` of the way onto the measured
+    ``q, qd``, then the plant steps on the recorded ``u``; a diverged state restarts at the
+    measurements with the link sides on their motors.
+    """
+    ds = sig.dataset
+    m, d = plant.model, plant.data
+    qi, vi = plant.qpos_idx, plant.qvel_idx
+    n_sub = substeps(m, sig.dt)
+    qpos, qvel = np.zeros((ds.n_samples, m.nq)), np.zeros((ds.n_samples, m.nv))
+    mujoco.mj_resetData(m, d)
+    plant.set_state(ds.q[0], ds.qd[0])
+    for i in range(ds.n_samples):
+        d.qpos[qi] += gain * (ds.q[i] - d.qpos[qi])
+        d.qvel[vi] += gain * (ds.qd[i] - d.qvel[vi])
+        qpos[i], qvel[i] = d.qpos, d.qvel
+        d.ctrl[:] = ds.u[i]
+        mujoco.mj_step(m, d, nstep=n_sub)
+        if not (np.isfinite(d.qpos).all() and np.abs(d.qvel).max() < 1e4):
+            mujoco.mj_resetData(m, d)
+            plant.set_state(ds.q[i], ds.qd[i])
+    return qpos, qvel
+
+
+def _equilibrium(plant: Plant, s: _Sides, lo: float, hi: float, iters: int = 30) -> None:
+    """Put the link where motor and link accelerate alike (offset in ``[lo, hi]``).
+
+    The offset is ``q_motor - q_link``; bisection, as the relative acceleration falls when the
+    offset grows.
+    """
+    m, d = plant.model, plant.data
+    d.qvel[s.lv] = d.qvel[s.mv]
+    motor = float(d.qpos[s.mq])
+
+    def rel_acc(offset: float) -> float:
+        d.qpos[s.lq] = motor - offset
+        mujoco.mj_forward(m, d)
+        return float(d.qacc[s.mv] - d.qacc[s.lv])
+
+    if rel_acc(lo) <= 0.0:
+        rel_acc(lo)
+        return
+    if rel_acc(hi) >= 0.0:
+        return
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        if rel_acc(mid) > 0.0:
+            lo = mid
+        else:
+            hi = mid
+    rel_acc(0.5 * (lo + hi))
+
+
+def link_states(sig: Signals, plant: Plant, joint: str, starts: np.ndarray, mode: str,
+                loaded: Sequence[tuple[float, float]],
+                observed: tuple[np.ndarray, np.ndarray] | None = None,
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Hidden state ``(qpos, qvel)`` for :class:`Hypothesis`.
+
+    ``observer``: the observer's, every row. ``preroll``: at ``starts`` the pre-rolled
+    choice among the loaded equilibria, elsewhere the link on its motor. ``hybrid``: the
+    observer's, and at ``starts`` the pre-rolled choice among it and the loaded equilibria.
+
+    Args:
+        sig: the run.
+        plant: the hypothesis plant (one split joint, ``joint``).
+        joint: the split joint.
+        starts: window start rows that get the pre-rolled estimate.
+        mode: one of :data:`MODES`.
+        loaded: offset intervals ``(lo, hi)`` (``q_motor - q_link``, rad or m) of the loaded
+            equilibria tried.
+        observed: :func:`observe`'s result for ``plant``, if already computed (observer
+            and hybrid modes).
+
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if mode == "observer" or mode == "hybrid":
+        observed = observe(plant, sig) if observed is None else observed
+        if mode == "observer":
+            return observed
+    s = _sides(plant, joint)
+    j = plant.robot.joint_names.index(joint)
+    m, d = plant.model, plant.data
+    qi = plant.qpos_idx
+    n_sub = substeps(m, sig.dt)
+    pre = max(1, int(round(PREROLL / sig.dt)))
+    u = sig.dataset.u
+    out_q, out_v = np.zeros((sig.qf.shape[0], m.nq)), np.zeros((sig.qf.shape[0], m.nv))
+    out_q[:, qi], out_v[:, plant.qvel_idx] = sig.qf, sig.qdf
+    out_q[:, s.lq], out_v[:, s.lv] = sig.qf[:, j], sig.qdf[:, j]  # elsewhere: on the motor
+    if mode == "hybrid":
+        out_q, out_v = observed[0].copy(), observed[1].copy()
+    for st in starts:
+        s0 = max(0, int(st) - pre)
+        best: tuple[float, float, float] | None = None
+        for cand in ([None] if mode == "hybrid" else []) + list(loaded):
+            mujoco.mj_resetData(m, d)
+            plant.set_state(sig.qf[s0], sig.qdf[s0])
+            d.ctrl[:] = u[s0]
+            if cand is None:  # hybrid: the observer's link state
+                d.qpos[s.lq], d.qvel[s.lv] = observed[0][s0, s.lq], observed[1][s0, s.lv]
+                mujoco.mj_forward(m, d)
+            else:
+                _equilibrium(plant, s, *cand)
+            err = 0.0
+            for k in range(s0, int(st)):
+                d.ctrl[:] = u[k]
+                mujoco.mj_step(m, d, nstep=n_sub)
+                err += float(np.sum((d.qpos[qi] - sig.qf[k + 1]) ** 2))
+            if not np.isfinite(err):
+                continue
+            if cand is None:
+                state = (observed[0][st, s.lq], observed[1][st, s.lv])
+            else:  # the pre-rolled offset from the motor, applied to the measured motor
+                state = (sig.qf[st, j] - (d.qpos[s.mq] - d.qpos[s.lq]),
+                         sig.qdf[st, j] - (d.qvel[s.mv] - d.qvel[s.lv]))
+            if best is None or err < best[0]:
+                best = (err, *state)
+        if best is not None:
+            out_q[st, s.lq], out_v[st, s.lv] = best[1], best[2]
+    return out_q, out_v
+
+
+def _fit_starts(sig: Signals, horizon: int) -> np.ndarray:
+    starts = window_starts(sig, sig.train, horizon)
+    starts = starts[starts * sig.dt >= SETTLE]
+    if len(starts) > FIT_WINDOWS:
+        starts = starts[np.linspace(0, len(starts) - 1, FIT_WINDOWS).astype(int)]
+    return starts
+
+
+def _all_starts(sig: Signals, horizon: int) -> np.ndarray:
+    """Every training and held-out window start (the rows the diagnosis replays from)."""
+    return np.union1d(window_starts(sig, sig.train, horizon), window_starts(sig, sig.test, horizon))
+
+
+class _Problem:
+    """One motor-side candidate: parameters (log) -> hypothesis -> replay errors."""
+
+    def __init__(self, sig: Signals, joint: str, build: Callable[[np.ndarray], Effect],
+                 loaded: Callable[[Effect], list[tuple[float, float]]]) -> None:
+        self.sig, self.joint, self.build, self.loaded = sig, joint, build, loaded
+        self.horizon = int(round(HORIZON / sig.dt))
+        self.starts = _fit_starts(sig, self.horizon)
+        self.size = len(self.starts) * self.horizon * sig.n
+        self._last: tuple[tuple[float, ...], Plant, tuple[np.ndarray, np.ndarray] | None] | None
+        self._last = None
+        nominal = rollout_errors(sig, Hypothesis(), self.starts, self.horizon)
+        #: Cauchy loss scale, rad or m: the nominal model's median error on the fit windows.
+        self.scale = max(float(np.median(np.abs(nominal))), SCALE_FLOOR)
+
+    def hypothesis(self, x: np.ndarray, mode: str, starts: np.ndarray) -> Hypothesis:
+        eff = self.build(np.exp(x))
+        key = tuple(np.round(x, 12))
+        if self._last is None or self._last[0] != key:  # the grid tries every mode at each x
+            self._last = (key, Plant(self.sig.nominal.robot, (eff,)), None)
+        _, plant, observed = self._last
+        if observed is None and mode != "preroll":
+            observed = observe(plant, self.sig)
+            self._last = (key, plant, observed)
+        hidden = link_states(self.sig, plant, self.joint, starts, mode, self.loaded(eff),
+                             observed)
+        return Hypothesis((eff,), label=f"{eff.name}:{self.joint}", hidden=hidden)
+
+    def residual(self, x: np.ndarray, mode: str) -> np.ndarray:
+        try:
+            hyp = self.hypothesis(x, mode, self.starts)
+        except ValueError:  # parameters the effect rejects (a spring too stiff to step)
+            return np.full(self.size, DIVERGED)
+        return rollout_errors(self.sig, hyp, self.starts, self.horizon).ravel()
+
+
+def _robust_cost(r: np.ndarray, scale: float) -> float:
+    """Cauchy cost ``sum scale^2 log(1 + (r / scale)^2)``.
+
+    A window that no candidate can predict (the motor rattling in its play) weighs little more
+    than a well predicted one.
+    """
+    return float(np.sum(scale**2 * np.log1p((r / scale) ** 2)))
+
+
+def _solve(problem: _Problem, grid: Sequence[np.ndarray], lower: np.ndarray,
+           upper: np.ndarray) -> tuple[np.ndarray, str, dict[str, object]]:
+    """Best grid point and mode, refined by ``least_squares``; returns x, mode, diagnostics."""
+    scale = problem.scale
+    # per mode: the grid point of least robust cost, and its plain sum of squares there
+    per_window = problem.horizon * problem.sig.n
+    per_mode: dict[str, tuple[float, np.ndarray, np.ndarray]] = {}
+    for x in grid:
+        for mode in MODES:
+            r = problem.residual(x, mode)
+            cost = _robust_cost(r, scale)
+            if mode not in per_mode or cost < per_mode[mode][0]:
+                per_mode[mode] = (cost, np.mean(r.reshape(-1, per_window) ** 2, axis=1),
+                                  np.asarray(x, float))
+    # The mode is the one the diagnosis' plain RMS gap favours, on the windows that some
+    # mode predicts (a burst of rattle that none follows is left out); the parameters are
+    # the robust cost's.
+    best_any = np.min([per_mode[md][1] for md in MODES], axis=0)
+    keep = best_any <= np.quantile(best_any, 1.0 - TRIM)
+    mode = min(MODES, key=lambda md: float(np.mean(per_mode[md][1][keep])))
+    best = (per_mode[mode][0], per_mode[mode][2], mode)
+    x0 = np.clip(best[1], lower + 1e-9, upper - 1e-9)
+    # the first parameter (width, stiffness) between its grid neighbours, derivative-free:
+    # the cost is not smooth enough in it for finite differences from a grid point
+    firsts = np.unique(np.round([g[0] for g in grid], 9))
+    step = float(np.min(np.diff(firsts))) if firsts.size > 1 else 0.5
+
+    def along(v: float) -> float:
+        x = x0.copy()
+        x[0] = v
+        return _robust_cost(problem.residual(x, mode), scale)
+
+    line = scipy.optimize.minimize_scalar(
+        along, bounds=(max(x0[0] - step, lower[0]), min(x0[0] + step, upper[0])),
+        method="bounded", options={"xatol": LINE_XATOL, "maxiter": LINE_ITER})
+    if line.fun < best[0]:
+        x0 = x0.copy()
+        x0[0] = float(line.x)
+        best = (float(line.fun), x0, mode)
+    sol = scipy.optimize.least_squares(problem.residual, x0, args=(mode,), method="trf",
+                                       bounds=(lower, upper), diff_step=0.03, x_scale=1.0,
+                                       max_nfev=MAX_NFEV, loss="cauchy", f_scale=scale)
+    x = sol.x if _robust_cost(sol.fun, scale) < best[0] else x0
+    dof = max(sol.fun.size - x.size, 1)
+    s2 = 2.0 * float(sol.cost) / dof  # robust cost: sol.jac is its Gauss-Newton Jacobian
+    jtj = sol.jac.T @ sol.jac
+    # The errors of one window are strongly correlated (one start-state error drives them
+    # all): count windows, not samples, as independent observations.
+    per_window = problem.horizon * problem.sig.n
+    try:
+        cov = s2 * per_window * np.linalg.pinv(jtj)
+        se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    except np.linalg.LinAlgError:
+        se = np.full(x.size, np.inf)
+    return x, mode, {"se_log": se, "nfev": int(sol.nfev), "grid_cost": best[0],
+                     "cost": float(2 * sol.cost)}
+
+
+def _finish(problem: _Problem, cand: Candidate, names: Sequence[str], x: np.ndarray,
+            mode: str, info: dict[str, object]) -> Fit:
+    values = {k: float(v) for k, v in zip(names, np.exp(x), strict=True)}
+    se = np.asarray(info["se_log"], float)
+    ident = {k: bool(np.isfinite(e) and e <= MAX_REL_SE) for k, e in zip(names, se, strict=True)}
+    hyp = problem.hypothesis(x, mode, _all_starts(problem.sig, problem.horizon))
+    fit = Fit(cand, values, ident, len(names), None, hyp, hyp.effects[0])
+    fit.notes.append(
+        f"{cand.effect} on {cand.location}: the encoder reads the motor side; the link side "
+        f"starts each replay window from a {mode} estimate (see sim2real/motor_side.py)"
+    )
+    for k in names:
+        if not ident[k]:
+            fit.notes.append(f"{cand.effect}:{cand.location}: {k} is not identifiable from this "
+                             "run (its relative standard error exceeds "
+                             f"{MAX_REL_SE:.0%})")
+    return fit
+
+
+def _check_joint(sig: Signals, joint: str) -> None:
+    if joint not in sig.nominal.robot.joint_names:
+        raise ValueError(f"unknown joint {joint!r}; choose one of "
+                         f"{list(sig.nominal.robot.joint_names)}")
+
+
+def fit_backlash(sig: Signals, joint: str) -> Fit:
+    """Gear play on ``joint``: ``width`` and ``rotor`` from open-loop replays (see module)."""
+    _check_joint(sig, joint)
+
+    def build(p: np.ndarray) -> Effect:
+        return Backlash(location=joint, width=float(p[0]), rotor=float(p[1]))
+
+    def loaded(eff: Effect) -> list[tuple[float, float]]:
+        half = 0.5 * eff.width
+        return [(half, half + MAX_PENETRATION), (-half - MAX_PENETRATION, -half)]
+
+    problem = _Problem(sig, joint, build, loaded)
+    grid = [np.log([w, ROTOR_GUESS]) for w in WIDTH_GRID]
+    lower = np.log([WIDTH_GRID[0] / 2, 1e-4])
+    upper = np.log([WIDTH_GRID[-1] * 2, 10.0])
+    x, mode, info = _solve(problem, grid, lower, upper)
+    return _finish(problem, Candidate("backlash", joint), ("width", "rotor"), x, mode, info)
+
+
+def _link_inertia(sig: Signals, joint: str) -> float:
+    j = sig.nominal.robot.joint_names.index(joint)
+    mm = np.asarray(sig.nominal.model.mass_matrix(sig.qf[sig.qf.shape[0] // 2]))
+    return float(mm[j, j])
+
+
+def fit_joint_elasticity(sig: Signals, joint: str) -> Fit:
+    """Transmission compliance on ``joint``: ``stiffness``, ``damping``, ``rotor`` (see module)."""
+    _check_joint(sig, joint)
+    inertia = _link_inertia(sig, joint)
+    effort = float(sig.scale[sig.nominal.robot.joint_names.index(joint)])
+
+    def build(p: np.ndarray) -> Effect:
+        return JointElasticity(location=joint, stiffness=float(p[0]), damping=float(p[1]),
+                               rotor=float(p[2]))
+
+    def loaded(eff: Effect) -> list[tuple[float, float]]:
+        span = MAX_PENETRATION + 2.0 * effort / eff.stiffness
+        return [(-span, span)]
+
+    problem = _Problem(sig, joint, build, loaded)
+    grid = []
+    for f in ELASTIC_FREQS:
+        for rotor in np.asarray(ELASTIC_ROTOR_FRACTIONS) * inertia:
+            k = inertia * (2 * np.pi * f) ** 2
+            b = 2 * ELASTIC_ZETA * np.sqrt(k * inertia * rotor / (inertia + rotor))
+            grid.append(np.log([k, b, rotor]))
+    k_lo = inertia * (2 * np.pi * ELASTIC_FREQS[0] / 2) ** 2
+    k_hi = inertia * (2 * np.pi * ELASTIC_FREQS[-1] * 2) ** 2
+    lower = np.log([k_lo, 1e-6 * np.sqrt(k_lo * inertia), 1e-3 * inertia])
+    upper = np.log([k_hi, 10 * np.sqrt(k_hi * inertia), 10 * inertia])
+    x, mode, info = _solve(problem, grid, lower, upper)
+    names = ("stiffness", "damping", "rotor")
+    return _finish(problem, Candidate("joint_elasticity", joint), names, x, mode, info)
+
+
+def replay_gap(sig: Signals, fit: Fit, held_out: bool = True) -> float:
+    """RMS open-loop error (rad or m) of ``fit`` on the held-out (or training) windows."""
+    horizon = int(round(HORIZON / sig.dt))
+    starts = window_starts(sig, sig.test if held_out else sig.train, horizon)
+    return gap(rollout_errors(sig, fit.hypothesis, starts, horizon))

@@ -1,0 +1,1 @@
+"""Converters from real robot recordings (``/work/shared/realdata``) to diagnosis datasets."""

@@ -1,0 +1,109 @@
+"""Sensor bias seen on the end effector, two-effect forward selection, delay location, friction on all."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import simgap
+from simgap.sim2real.candidates import Candidate
+from simgap.sim2real.diagnose import delay_location, diagnose, drop_test
+from simgap.sim2real.dynamics import NominalModel
+from simgap.sim2real.fit import fit_candidate
+from simgap.sim2real.recorder import record
+from simgap.sim2real.signals import prepare
+
+NOISE = {"noise_q": 1e-4, "noise_qd": 1e-3}
+SECONDS = 8.0
+
+
+@pytest.fixture(scope="module")
+def arm6() -> simgap.models.Robot:
+    return simgap.load_robot("arm6")
+
+
+@pytest.fixture(scope="module")
+def q1_bias_run(arm6):
+    return record(arm6, ("sensor_bias:q1:bias=0.01",), seconds=SECONDS, seed=3, **NOISE)
+
+
+def test_bias_on_a_joint_gravity_ignores_is_found_from_ee(q1_bias_run) -> None:
+    """A q1 encoder offset (vertical slew) is named, located and sized from the ee column."""
+    out = diagnose(q1_bias_run, two_effects=False)
+    assert (out["effect"], out["location"]) == ("sensor_bias", "q1")
+    assert out["parameters"]["bias"] == pytest.approx(0.01, rel=0.05)
+    assert out["shrink"] > 0.8
+    assert "end effector" in out["gap_metric"]
+    assert out["where"]["ee"]["noise_floor"] >= 0.0
+
+
+def test_bias_without_ee_is_flagged_not_identifiable(q1_bias_run) -> None:
+    """Without ee the same run gets none, and q1's bias is flagged as not identifiable."""
+    ds = dataclasses.replace(q1_bias_run, ee=None)
+    out = diagnose(ds, two_effects=False)
+    assert out["effect"] == "none"
+    assert "sensor_bias:q1" in out["not_identifiable"]
+    assert out["where"]["ee"].startswith("not measured")
+
+
+def test_clean_run_with_noisy_ee_is_none(arm6) -> None:
+    """Encoder and ee noise alone (1 mm on ee) give none and no pair."""
+    ds = record(arm6, (), seconds=SECONDS, seed=4, **NOISE)
+    rng = np.random.default_rng(0)
+    ds = dataclasses.replace(ds, ee=ds.ee + rng.normal(0.0, 1e-3, ds.ee.shape))
+    out = diagnose(ds)
+    assert out["effect"] == "none" and "two_effect" not in out
+
+
+def test_pair_of_payload_and_delay_is_found(arm6) -> None:
+    """A payload plus a one-joint delay come back as the two-effect model."""
+    ds = record(arm6, ("payload:ee:mass=2", "actuator_delay:q4:delay=0.01"), seconds=SECONDS,
+                seed=5, **NOISE)
+    out = diagnose(ds)
+    found = {(e["effect"], e["location"]) for e in out["two_effect"]["effects"]}
+    assert found == {("payload", "ee"), ("actuator_delay", "q4")}
+    assert out["two_effect"]["gap_after"] < out["gap_after"]
+
+
+def test_single_effect_is_not_reported_as_pair(arm6) -> None:
+    """A lone payload is not padded with a second, spurious effect."""
+    ds = record(arm6, ("payload:link4:mass=3",), seconds=SECONDS, seed=6, **NOISE)
+    out = diagnose(ds)
+    assert (out["effect"], out["location"]) == ("payload", "link4")
+    assert "two_effect" not in out
+
+
+def test_delay_location_tells_all_from_one_joint(arm6) -> None:
+    """Per-joint delay tests give ``all`` for a common delay and the joint for a single one."""
+    nominal = NominalModel(arm6)
+    for spec, want in (("actuator_delay:all:delay=0.01", "all"),
+                       ("actuator_delay:q3:delay=0.01", "q3")):
+        sig = prepare(record(arm6, (spec,), seconds=SECONDS, seed=7, **NOISE), nominal)
+        loc, rows = delay_location(sig, sig.ef)
+        assert loc == want, rows
+
+
+def test_drop_test_rejects_a_change_at_the_noise_level(arm6) -> None:
+    """Removing noise-sized wiggles from the residual is not significant; removing it all is."""
+    sig = prepare(record(arm6, ("payload:ee:mass=2",), seconds=SECONDS, seed=8, **NOISE),
+                  NominalModel(arm6))
+    rng = np.random.default_rng(1)
+    tiny = sig.ef - 1e-6 * rng.normal(size=sig.ef.shape) * sig.scale
+    rel, _, _ = drop_test(sig, sig.ef, tiny)
+    assert abs(rel) < 0.01
+    rel, t, excess = drop_test(sig, sig.ef, np.zeros_like(sig.ef))
+    assert rel == pytest.approx(1.0) and t > 3 and excess > 1
+
+
+def test_friction_on_every_joint_is_one_explanation(arm6) -> None:
+    """Friction on all joints is named ``all`` with per-joint coefficients."""
+    ds = record(arm6, ("joint_friction:all:coulomb=2,viscous=1",), seconds=SECONDS, seed=5,
+                **NOISE)
+    sig = prepare(ds, NominalModel(arm6))
+    fit = fit_candidate(sig, Candidate("joint_friction", "all"))
+    assert fit.n_params == 12
+    assert fit.parameters["coulomb_q2"] == pytest.approx(2.0, rel=0.15)
+    out = diagnose(ds, two_effects=False)
+    assert (out["effect"], out["location"]) == ("joint_friction", "all")
