@@ -3,6 +3,7 @@
 import mujoco
 import numpy as np
 import pytest
+from model_checks import mujoco_terms, random_states, rel_err
 
 import simgap
 from simgap.models.arm6 import Arm6Params, paper
@@ -14,29 +15,6 @@ def arm6():
     model = robot.model()
     ids = [model.joint(n).id for n in robot.joint_names]
     return robot, model, model.jnt_qposadr[ids], model.jnt_dofadr[ids]
-
-
-def random_states(robot, n, seed=0):
-    rng = np.random.default_rng(seed)
-    lo, hi = np.array([j.range for j in robot.chain.joints]).T
-    margin = 0.05 * (hi - lo)
-    for _ in range(n):
-        yield (rng.uniform(lo + margin, hi - margin), rng.normal(0, 1.5, 6), rng.normal(0, 3.0, 6))
-
-
-def mujoco_terms(model, qadr, vadr, q, qd, qdd):
-    data = mujoco.MjData(model)
-    data.qpos[qadr], data.qvel[vadr], data.qacc[vadr] = q, qd, qdd
-    mujoco.mj_inverse(model, data)
-    full = np.zeros((model.nv, model.nv))
-    mujoco.mj_fullM(model, data, full)
-    return full[np.ix_(vadr, vadr)], data.qfrc_bias[vadr].copy(), data.qfrc_inverse[vadr].copy()
-
-
-def rel_err(a, b):
-    a = a.full() if hasattr(a, "full") else a
-    a, b = np.asarray(a, float).reshape(np.shape(b)), np.asarray(b, float)
-    return np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-12)
 
 
 def test_ee_position_matches_paper_closed_form(arm6):

@@ -6,6 +6,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from model_checks import mujoco_terms, random_states, rel_err
 
 import simgap
 from simgap.models.panda import PandaParams
@@ -21,44 +22,22 @@ def panda():
     return robot, model, model.jnt_qposadr[ids], model.jnt_dofadr[ids]
 
 
-def sample_states(robot, count, seed):
-    rng = np.random.default_rng(seed)
-    lo, hi = robot.joint_range
-    pad = 0.05 * (hi - lo)
-    for _ in range(count):
-        yield rng.uniform(lo + pad, hi - pad), rng.normal(0, 1.0, 7), rng.normal(0, 4.0, 7)
-
-
-def mujoco_dynamics(model, qadr, vadr, q, qd, qdd):
-    data = mujoco.MjData(model)
-    data.qpos[qadr], data.qvel[vadr], data.qacc[vadr] = q, qd, qdd
-    mujoco.mj_inverse(model, data)
-    full = np.zeros((model.nv, model.nv))
-    mujoco.mj_fullM(model, data, full)
-    return full[np.ix_(vadr, vadr)], data.qfrc_bias[vadr].copy(), data.qfrc_inverse[vadr].copy()
-
-
-def max_rel(casadi_value, reference):
-    a = np.asarray(casadi_value.full(), float).reshape(np.shape(reference))
-    return np.max(np.abs(a - reference)) / max(np.max(np.abs(reference)), 1e-12)
-
-
 def test_analytic_matches_mujoco_mass_bias_inverse(panda):
     """M(q), bias(q, qd) and inverse dynamics equal MuJoCo's to 1e-8 (relative) on random states."""
     robot, model, qadr, vadr = panda
     an = robot.analytic()
-    for q, qd, qdd in sample_states(robot, 40, seed=11):
-        mass, bias, inv = mujoco_dynamics(model, qadr, vadr, q, qd, qdd)
-        assert max_rel(an.mass_matrix(q), mass) < 1e-8
-        assert max_rel(an.bias(q, qd), bias) < 1e-8
-        assert max_rel(an.inverse_dynamics(q, qd, qdd), inv) < 1e-8
+    for q, qd, qdd in random_states(robot, 40, seed=11, qd_std=1.0, qdd_std=4.0):
+        mass, bias, inv = mujoco_terms(model, qadr, vadr, q, qd, qdd)
+        assert rel_err(an.mass_matrix(q), mass) < 1e-8
+        assert rel_err(an.bias(q, qd), bias) < 1e-8
+        assert rel_err(an.inverse_dynamics(q, qd, qdd), inv) < 1e-8
 
 
 def test_forward_dynamics_undoes_inverse_dynamics(panda):
     """forward_dynamics(q, qd, inverse_dynamics(q, qd, qdd)) gives back qdd."""
     robot, *_ = panda
     an = robot.analytic()
-    for q, qd, qdd in sample_states(robot, 10, seed=12):
+    for q, qd, qdd in random_states(robot, 10, seed=12, qd_std=1.0, qdd_std=4.0):
         tau = an.inverse_dynamics(q, qd, qdd)
         np.testing.assert_allclose(an.forward_dynamics(q, qd, tau).full().ravel(), qdd, atol=1e-8)
 
@@ -78,7 +57,7 @@ def test_ee_position_matches_mujoco(panda):
     """analytic ee_position equals MuJoCo's ee body position on random poses."""
     robot, model, qadr, _ = panda
     data = mujoco.MjData(model)
-    for q, _, _ in sample_states(robot, 10, seed=13):
+    for q, _, _ in random_states(robot, 10, seed=13, qd_std=1.0, qdd_std=4.0):
         data.qpos[qadr] = q
         mujoco.mj_kinematics(model, data)
         np.testing.assert_allclose(robot.analytic().ee_position(q).full().ravel(),

@@ -2,9 +2,9 @@
 
 from pathlib import Path
 
-import mujoco
 import numpy as np
 import pytest
+from model_checks import mujoco_terms, rel_err
 
 import simgap
 from simgap.models.kr300 import Kr300Params
@@ -20,20 +20,6 @@ def robot_model(request):
     model = robot.model()
     ids = [model.joint(n).id for n in robot.joint_names]
     return robot, model, model.jnt_qposadr[ids], model.jnt_dofadr[ids]
-
-
-def mujoco_terms(model, qadr, vadr, q, qd, qdd):
-    data = mujoco.MjData(model)
-    data.qpos[qadr], data.qvel[vadr], data.qacc[vadr] = q, qd, qdd
-    mujoco.mj_inverse(model, data)
-    full = np.zeros((model.nv, model.nv))
-    mujoco.mj_fullM(model, data, full)
-    return full[np.ix_(vadr, vadr)], data.qfrc_bias[vadr].copy(), data.qfrc_inverse[vadr].copy()
-
-
-def rel_err(a, b):
-    a = np.asarray(a.full(), float).reshape(np.shape(b))
-    return np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-12)
 
 
 def test_mass_bias_inverse_dynamics_match_mujoco(robot_model):

@@ -21,16 +21,12 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
 
 import mujoco
-import numpy as np
 
-from simgap.models.effects.base import Effect, joint_locations
+from simgap.models.effects.base import Effect, joint_locations, split_motor_link
 
 if TYPE_CHECKING:
     from simgap.models.robot import Robot
 
-#: Mass (kg) and inertia (kg m^2) of the rotor body itself; its real inertia is the joint
-#: armature ``rotor``, the body only needs a non-zero mass to be a moving body in MuJoCo.
-_ROTOR_BODY_MASS, _ROTOR_BODY_INERTIA = 1e-3, 1e-6
 #: Near-hard impedance of the end stops: with MuJoCo's default (0.9, 0.95) arm6's q2 sinks
 #: 0.05 rad past a stop under gravity; with this, about 5e-4 rad under 300 N m.
 _SOLIMP_STOP = (0.999, 0.9999, 0.001, 0.5, 2.0)
@@ -67,26 +63,8 @@ class Backlash(Effect):
             return
         timeconst = max(0.005, 2.0 * spec.option.timestep)
         for jname in joint_locations(self, robot):
-            link_joint = spec.joint(jname)
-            body = link_joint.parent
-            link_joint.name = f"{jname}_link"
-            rotor = body.parent.add_body(
-                name=f"{body.name}_{jname}_rotor", pos=np.array(body.pos), quat=np.array(body.quat),
-            )
-            rotor.explicitinertial = True
-            rotor.mass = _ROTOR_BODY_MASS
-            rotor.ipos = np.zeros(3)
-            rotor.inertia = np.full(3, _ROTOR_BODY_INERTIA)
-            rotor.add_joint(
-                name=jname, type=link_joint.type, axis=np.array(link_joint.axis),
-                pos=np.array(link_joint.pos), armature=float(self.rotor),
-                limited=mujoco.mjtLimited.mjLIMITED_FALSE,
-            )
-            tendon = spec.add_tendon(
-                name=f"{jname}_backlash", limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                range=[-0.5 * self.width, 0.5 * self.width],
-            )
+            tendon = split_motor_link(spec, jname, self.rotor, f"{jname}_backlash")
+            tendon.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+            tendon.range = [-0.5 * self.width, 0.5 * self.width]
             tendon.solref_limit = [timeconst, 1.0]
             tendon.solimp_limit = list(_SOLIMP_STOP)
-            tendon.wrap_joint(jname, 1.0)
-            tendon.wrap_joint(f"{jname}_link", -1.0)

@@ -102,6 +102,45 @@ def joint_locations(effect: Effect, robot: Robot, allow_all: bool = True) -> tup
     return (effect.location,)
 
 
+#: Mass (kg) and inertia (kg m^2) of a motor's rotor body itself: its real inertia is the
+#: joint armature; the body only needs a non-zero mass to be a moving body in MuJoCo.
+_ROTOR_BODY_MASS, _ROTOR_BODY_INERTIA = 1e-3, 1e-6
+
+
+def split_motor_link(spec: mujoco.MjSpec, jname: str, rotor: float,
+                     tendon_name: str) -> mujoco.MjsTendon:
+    """Give joint ``jname`` a motor side: the encoder reads the motor, the link is coupled.
+
+    The joint is renamed ``<jname>_link``; a rotor body, a sibling of the link's body at
+    the same place, gets a new joint ``jname`` (same type, axis, anchor; armature
+    ``rotor``), so actuators and encoders that name ``jname`` now act on the motor side.
+
+    Returns:
+        A new fixed tendon of length ``q_motor - q_link``, for the caller to make a spring
+        or a limited play.
+
+    """
+    link_joint = spec.joint(jname)
+    body = link_joint.parent
+    link_joint.name = f"{jname}_link"
+    rotor_body = body.parent.add_body(
+        name=f"{body.name}_{jname}_rotor", pos=np.array(body.pos), quat=np.array(body.quat),
+    )
+    rotor_body.explicitinertial = True
+    rotor_body.mass = _ROTOR_BODY_MASS
+    rotor_body.ipos = np.zeros(3)
+    rotor_body.inertia = np.full(3, _ROTOR_BODY_INERTIA)
+    rotor_body.add_joint(
+        name=jname, type=link_joint.type, axis=np.array(link_joint.axis),
+        pos=np.array(link_joint.pos), armature=float(rotor),
+        limited=mujoco.mjtLimited.mjLIMITED_FALSE,
+    )
+    tendon = spec.add_tendon(name=tendon_name)
+    tendon.wrap_joint(jname, 1.0)
+    tendon.wrap_joint(f"{jname}_link", -1.0)
+    return tendon
+
+
 def joint_index(robot: Robot, joints: tuple[str, ...]) -> np.ndarray:
     """Positions of ``joints`` in actuator order (``robot.joint_names``)."""
     return np.array([robot.joint_names.index(j) for j in joints], dtype=int)

@@ -27,14 +27,11 @@ from typing import TYPE_CHECKING, ClassVar
 import mujoco
 import numpy as np
 
-from simgap.models.effects.base import Effect, joint_locations
+from simgap.models.effects.base import Effect, joint_locations, split_motor_link
 
 if TYPE_CHECKING:
     from simgap.models.robot import Robot
 
-#: Mass (kg) and inertia (kg m^2) of the rotor body itself (see backlash.py): the rotor's
-#: inertia is the joint armature ``rotor``.
-_ROTOR_BODY_MASS, _ROTOR_BODY_INERTIA = 1e-3, 1e-6
 #: Largest ``omega timestep`` of the motor-link oscillation (semi-implicit Euler is stable
 #: under 2; under 0.5 it is also accurate); at most :data:`MAX_SUBSTEPS` substeps.
 MAX_OMEGA_DT = 0.5
@@ -91,24 +88,7 @@ class JointElasticity(Effect):
         dt = float(robot.chain.timestep)
         spec.option.timestep = min(float(spec.option.timestep), dt / self.substeps(dt))
         for jname in joint_locations(self, robot):
-            link_joint = spec.joint(jname)
-            body = link_joint.parent
-            link_joint.name = f"{jname}_link"
-            rotor = body.parent.add_body(
-                name=f"{body.name}_{jname}_rotor", pos=np.array(body.pos), quat=np.array(body.quat),
-            )
-            rotor.explicitinertial = True
-            rotor.mass = _ROTOR_BODY_MASS
-            rotor.ipos = np.zeros(3)
-            rotor.inertia = np.full(3, _ROTOR_BODY_INERTIA)
-            rotor.add_joint(
-                name=jname, type=link_joint.type, axis=np.array(link_joint.axis),
-                pos=np.array(link_joint.pos), armature=float(self.rotor),
-                limited=mujoco.mjtLimited.mjLIMITED_FALSE,
-            )
-            tendon = spec.add_tendon(name=f"{jname}_elastic")
+            tendon = split_motor_link(spec, jname, self.rotor, f"{jname}_elastic")
             tendon.stiffness = [float(self.stiffness), 0.0, 0.0]
             tendon.damping = [float(self.damping), 0.0, 0.0]
             tendon.springlength = [0.0, 0.0]
-            tendon.wrap_joint(jname, 1.0)
-            tendon.wrap_joint(f"{jname}_link", -1.0)
