@@ -1,4 +1,4 @@
-"""``simgap record``, ``simgap diagnose`` and ``simgap sim2real-check``."""
+"""The sim-to-real commands: record, diagnose, sim2real-check, -independent, -real."""
 
 from __future__ import annotations
 
@@ -46,6 +46,45 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from simgap.sim2real import independent_check
 
     independent_check.add_parser(subparsers)
+
+    r = subparsers.add_parser("sim2real-real",
+                              help="diagnose the real-robot recordings (Panda, KR300, TX40)")
+    r.add_argument("robot", choices=REAL_ROBOTS + ("all",))
+    r.add_argument("--data", type=Path, default=None,
+                   help="the robot's source folder (default: ../shared/realdata/<folder>)")
+    r.add_argument("--out", type=Path, default=None,
+                   help="results folder (default: results/sim2real/real/<robot>)")
+    r.set_defaults(func=_real)
+
+
+#: Robots with real recordings (``sim2real/real/``).
+REAL_ROBOTS = ("panda", "kr300", "tx40")
+
+
+def _real(args: argparse.Namespace) -> int:
+    from simgap.sim2real.real.panda_run import DEFAULT_OUT, run_panda
+    from simgap.sim2real.real.run import run_robot
+
+    robots = REAL_ROBOTS if args.robot == "all" else (args.robot,)
+    if len(robots) > 1 and (args.data or args.out):
+        print("error: --data and --out name one robot's folders; give a robot, not 'all'")
+        return 2
+    for name in robots:
+        try:
+            if name == "panda":
+                kw = {"data": args.data} if args.data else {}
+                r = run_panda(args.out or DEFAULT_OUT, **kw)
+                runs = {"run": r}
+            else:
+                s = run_robot(name, args.data, args.out)
+                runs = {k: v["plain"] for k, v in s["runs"].items()}
+        except (ValueError, FileNotFoundError) as err:
+            print(f"error: {name}: {err}")
+            return 2
+        for run, d in runs.items():
+            print(f"{name} {run}: {d['effect']}:{d['location']} gap {d['gap_before']:.3g} -> "
+                  f"{d['gap_after']:.3g} (shrink {d['shrink']:.1%})")
+    return 0
 
 
 def _record(args: argparse.Namespace) -> int:

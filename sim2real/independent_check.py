@@ -18,10 +18,13 @@ import json
 import tempfile
 import time
 from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from simgap.sim2real.check import EQUIVALENT, _param_error, read_rows
 from simgap.sim2real.dataset import load, save, write_text_atomic
@@ -41,7 +44,8 @@ def score(case: Any, out: dict[str, Any], dt: float) -> dict[str, Any]:
     loc_ok = named and (found_loc == true_loc or true_loc in aliases)
     rel, ok = (None, None)
     if named and case.effect != "none":
-        rel, ok = _param_error(case.params, out["parameters"], case.effect, dt)
+        rel, ok = _param_error(case.params, out["parameters"], case.effect, dt,
+                               identifiable=out.get("identifiable"))
     return {"found_effect": out["effect"], "found_location": found_loc, "effect_ok": named,
             "location_ok": loc_ok if case.effect != "none" else None,
             "param_rel_error": rel, "param_ok": ok}
@@ -162,7 +166,7 @@ def _write(rows: list[dict[str, Any]], out: Path, cases: int, seed: int, seconds
 
 
 def run_independent(cases: int, seed: int, out: Path, seconds: float = 20.0,
-                    runner: Any = None) -> str:
+                    runner: Any = None, workers: int = 1) -> str:
     """Run ``cases`` independent cases into ``out`` (resumable); returns the summary.
 
     Args:
@@ -171,20 +175,26 @@ def run_independent(cases: int, seed: int, out: Path, seconds: float = 20.0,
         seconds: duration of each run, s.
         out: output folder.
         runner: ``runner(index, seed, seconds, out) -> row`` (default :func:`run_case`).
+        workers: parallel processes (each case depends only on its index and ``seed``).
 
     """
     if cases < 1:
         raise ValueError(f"cases must be >= 1, got {cases}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
     runner = runner or run_case
     rows = read_rows(out / CSV_NAME, seed, seconds)
     have = {r["case"] for r in rows}
+    todo = [k for k in range(cases) if k not in have]
     summary = summarise(rows) if rows else ""
-    for k in range(cases):
-        if k in have:
-            continue
-        rows.append(runner(k, seed, seconds, out))
-        rows.sort(key=lambda r: r["case"])
-        summary = _write(rows, out, cases, seed, seconds)
+    n = len(todo)
+    with ProcessPoolExecutor(workers) if workers > 1 else nullcontext() as pool:
+        results = (pool.map(runner, todo, [seed] * n, [seconds] * n, [out] * n)
+                   if pool is not None else (runner(k, seed, seconds, out) for k in todo))
+        for row in tqdm(results, total=n, desc="sim2real-independent", leave=False):
+            rows.append(row)
+            rows.sort(key=lambda r: r["case"])
+            summary = _write(rows, out, cases, seed, seconds)
     return summary
 
 
@@ -196,9 +206,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--seconds", type=float, default=20.0)
     p.add_argument("--out", default="results/sim2real/independent", help="output folder")
+    p.add_argument("--workers", type=int, default=1, help="cases run in parallel processes")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    print(run_independent(args.cases, args.seed, Path(args.out), seconds=args.seconds))
+    print(run_independent(args.cases, args.seed, Path(args.out), seconds=args.seconds,
+                          workers=args.workers))
     return 0

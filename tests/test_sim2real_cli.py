@@ -61,3 +61,19 @@ def test_cli_diagnose_rejects_short_runs_and_unknown_robots(tmp_path: Path, arm6
     z["robot"] = np.array("r2d2")
     np.savez(tmp_path / "r2d2.npz", **z)
     assert main(["diagnose", str(tmp_path / "r2d2.npz")]) == 2
+
+
+def test_real_command_rejects_folders_for_all_robots(capsys, tmp_path) -> None:
+    """``sim2real-real all --out DIR`` is refused with one message (the folders name one robot)."""
+    assert main(["sim2real-real", "all", "--out", str(tmp_path)]) == 2
+    assert "give a robot, not 'all'" in capsys.readouterr().out
+    assert not any(tmp_path.iterdir())
+
+
+def test_real_command_missing_data_is_one_clear_error(capsys, tmp_path) -> None:
+    """A data folder that does not exist gives exit status 2 and names the robot."""
+    code = main(["sim2real-real", "tx40", "--data", str(tmp_path / "nope"),
+                 "--out", str(tmp_path / "out")])
+    assert code == 2
+    assert "tx40" in capsys.readouterr().out
+    assert not (tmp_path / "out").exists()
