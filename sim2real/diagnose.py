@@ -30,6 +30,7 @@ from simgap.sim2real.candidates import Candidate, enumerate_candidates
 from simgap.sim2real.dataset import Dataset
 from simgap.sim2real.dynamics import NominalModel
 from simgap.sim2real.fit import (
+    RATTLE_REL,
     Fit,
     fit_backlash,
     fit_backlash_rattle,
@@ -81,6 +82,8 @@ RATTLE_MAX_RESIDUAL = 0.5
 #: joint only when its held-out residual's mean square exceeds this many noise floors
 #: (clean runs: 1.2-1.7).
 MOTOR_SIDE_EXCESS = 5.0
+#: Effects whose encoder reads a motor coupled to an unmeasured link.
+MOTOR_SIDE = ("backlash", "joint_elasticity")
 #: The nominal model the diagnosis compares against, per robot (crane: rigid, no PCD).
 NOMINAL_PARAMS: dict[str, dict[str, Any]] = {"crane": {"pcd": 0}}
 
@@ -223,6 +226,25 @@ def delay_location(sig: Signals, target: np.ndarray) -> tuple[str, list[dict[str
     return best["joint"], rows
 
 
+def _tier(entry: tuple[Fit, float, float], rattler: str | None, free: set[str],
+          gap_before: float) -> int:
+    """Rank class of a scored candidate, before its score.
+
+    0: with a rattling joint, a motor-side model at it (backlash, joint elasticity) or an
+    elastic link, when it shrinks the gap; 2: backlash on a joint that does not rattle;
+    1: everything else.
+    """
+    fit, _, g = entry
+    c = fit.candidate
+    if rattler is not None and g < gap_before and (
+            c.effect == "link_elasticity"
+            or (c.effect in MOTOR_SIDE and c.location == rattler)):
+        return 0
+    if c.effect == "backlash" and c.location not in free:
+        return 2
+    return 1
+
+
 def _friction_single(sig: Signals, fit_all: Fit) -> str | None:
     """The one joint of a friction-on-every-joint fit that is significant, if only one is.
 
@@ -286,23 +308,32 @@ def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
     torque_hf, rel_hf = rattle_index(sig)
     where["rattle"] = {n: {"torque_fraction": float(a), "relative": float(b)}
                        for n, a, b in zip(robot.joint_names, torque_hf, rel_hf, strict=True)}
-    rattler = rattling(sig) if best_id > RATTLE_MAX_RESIDUAL else None
+    # A rattling encoder (its side moves faster than the nominal load allows) is a motor
+    # crossing its gear play freely; a joint whose encoder moves no faster than the others'
+    # has no free play to show, and gear play there is not named (joint elasticity or a
+    # bias, which it then equals, explain the same data).
+    rattler = rattling(sig)
+    free = {n for n, r in zip(robot.joint_names, rel_hf, strict=True) if r > RATTLE_REL}
     # Only joints whose held-out residual stands above the noise floor are worth a fit.
     excess = np.mean(sig.ef[sig.test] ** 2, axis=0) / np.maximum(residual_noise_floor(sig),
                                                                  1e-300)
     loud = [n for n in shares[:2] if excess[robot.joint_names.index(n)] > MOTOR_SIDE_EXCESS]
     lead = fits[0][0].candidate
+    # Gear play where an encoder rattles, else on the loud joints whose encoder is fast;
+    # joint elasticity at the rattling joint, else at the loudest one.
     play_joints: list[str] = []
-    if best_id > RATTLE_MAX_RESIDUAL or (
+    if rattler is not None:
+        play_joints = [rattler]
+    elif best_id > RATTLE_MAX_RESIDUAL or (
             lead.effect in ("sensor_bias", "joint_friction") and lead.location in loud):
-        play_joints = list(loud)
-    if rattler is not None and rattler not in play_joints:
-        play_joints.append(rattler)
+        play_joints = [j for j in loud if j in free]
     short += [fit_backlash_rattle(sig, j) if j == rattler else fit_backlash(sig, j)
               for j in play_joints]
-    if best_id > RATTLE_MAX_RESIDUAL and loud and not elastic.applicable(robot):
+    spring_joints = ([rattler] if rattler is not None else
+                     loud[:1] if best_id > RATTLE_MAX_RESIDUAL else [])
+    if not elastic.applicable(robot):
         # (a robot with a flexible boom has its own elastic candidate, the PCD model below)
-        short.append(fit_joint_elasticity(sig, loud[0]))
+        short += [fit_joint_elasticity(sig, j) for j in spring_joints]
 
     pcd_fits: dict[int, elastic.PcdFit] = {}
     if elastic.applicable(robot):
@@ -315,7 +346,7 @@ def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
         g = _replay_gap(sig, f.hypothesis, test_starts, horizon)
         ratio = g / gap_before if gap_before > 0 else 1.0
         scored.append((f, ratio * (1 + PENALTY * f.n_params), g))
-    scored.sort(key=lambda p: p[1])
+    scored.sort(key=lambda p: (_tier(p, rattler, free, gap_before), p[1]))
     best, best_score, best_gap = scored[0]
     delay_tests = None
     if best.candidate.effect == "actuator_delay":
@@ -355,7 +386,8 @@ def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
     own_ok = own[0] >= MIN_RESIDUAL_DROP and own[1] >= PAIR_MIN_T and own[2] >= NAMED_MIN_EXCESS
     named = (shrink >= MIN_SHRINK or (best_res <= 1 - MIN_RESIDUAL_DROP and shrink > 0.02)
              or ((best_ee[0] or own_ok) and shrink > 0.02)
-             or (best.candidate == Candidate("backlash", rattler or "") and shrink > 0.02))
+             or (_tier((best, best_score, best_gap), rattler, free, gap_before) == 0
+                 and rattler is not None and shrink > 0.02))
     out: dict[str, Any] = {
         "robot": ds.robot,
         "effect": best.candidate.effect if named else "none",

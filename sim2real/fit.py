@@ -324,7 +324,7 @@ def fit_candidate(sig: Signals, cand: Candidate, target: np.ndarray | None = Non
 #: move the nominal link: it is decoupled from its load, as a motor in its gear play) when
 #: its high-frequency acceleration is ``RATTLE_REL`` times the median joint's (encoder
 #: noise is alike on every joint) and its torque equivalent ``RATTLE_TORQUE`` of its limit.
-RATTLE_REL = 4.0
+RATTLE_REL = 5.0
 RATTLE_TORQUE = 0.1
 
 
