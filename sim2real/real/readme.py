@@ -183,8 +183,10 @@ def kr300_readme(s: dict[str, Any]) -> str:
         "",
         *defl,
         "",
-        "  The diagnosis cannot name it: `joint_elasticity` is not among its candidates "
-        "(`sim2real/candidates.py` JOINT_EFFECTS). At 0.03-0.04 deg std (5-7e-4 rad) the "
+        "  The diagnosis fits `joint_elasticity` by simulation only on the joint with the "
+        "largest residual (axis 2 here, dominated by the counterbalance torque, so a spring "
+        "fitted there absorbs a static offset rather than the deflection measured above: its "
+        "rotor inertia comes out implausible). At 0.03-0.04 deg std (5-7e-4 rad) the "
         "deflection is about half of the gap left after friction (1.1-1.7e-3 rad), so it "
         "is a plausible part of what remains.",
         "- **Payload**: not named. The slow-sample check (`tests/test_real_robot_models.py`) "
@@ -213,6 +215,22 @@ def _tx40_lead(run: dict[str, Any]) -> str:
         return "- (no top-ranked replay differs from the named result) "
     return ("- The replay of **friction on every joint** is the best-scored candidate and "
             f"shrinks the held-out gap by {run['top_ranked']['shrink']:.0%} ")
+
+
+def _tx40_finding(run: dict[str, Any]) -> str:
+    """The paragraph on what the diagnosis named on the TX40 run, from its result."""
+    d = run["plain"]
+    if d["effect"] == "joint_friction" and d["location"] == "all":
+        return ("- The diagnosis names **friction on every joint**: it shrinks the held-out gap "
+                f"by {d['shrink']:.0%} ({d['gap_before']:.3g} -> {d['gap_after']:.3g} rad), with "
+                "Coulomb and viscous values close to FIGAROH's identified ones (table below). "
+                "(On a run this short, 8.8 s with 2-3 held-out blocks, the per-joint "
+                "significance tests use quarter blocks, and friction on all joints must beat the "
+                "best single joint's replay by more than its extra parameters cost.)")
+    notes = "; ".join(n for n in d.get("notes", []) if "no candidate" in n)
+    return (_tx40_lead(run) + f"but the diagnosis names {d['effect']}:{d['location']}"
+            + (f" ({notes})" if notes else "") + ". Friction values below are the fits of "
+            "friction on every joint.")
 
 
 def tx40_readme(s: dict[str, Any]) -> str:
@@ -249,19 +267,9 @@ def tx40_readme(s: dict[str, Any]) -> str:
         "Gap metric: as the diagnosis states it (0.1 s open-loop position RMS over the "
         f"held-out blocks, rad). Offsets removed (N m per joint): {offs}.",
         "",
-        "## What the diagnosis finds, and why it names `none`",
+        "## What the diagnosis finds",
         "",
-        _tx40_lead(run) + "(see the table), with Coulomb and viscous values close to "
-        "FIGAROH's identified ones. "
-        "The diagnosis nevertheless overrules it: `_friction_single` in "
-        "`sim2real/diagnose.py` keeps friction on `all` only when at least two joints pass "
-        "`drop_test`'s Student t >= 3 over held-out blocks. A 8.8 s run has 2-3 held-out "
-        "1 s blocks, so t stays below 2 even for joints whose held-out residual drops by "
-        "97-99 %; it then falls back to the one joint with the largest drop, whose single "
-        "friction shrinks the gap by less than MIN_SHRINK, hence `none` (the diagnosis' note: "
-        + "; ".join(f"\"{n}\"" for n in run["plain"].get("notes", []) if "no candidate" in n)
-        + "). This is a short-run failure of the "
-        "significance test, not of the fit (proposed fix in the report to the lead).",
+        _tx40_finding(run),
         "",
         *_friction_table(s, ("plain", "top_ranked", "offset", "top_ranked_offset"), source),
         "",
