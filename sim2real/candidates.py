@@ -15,9 +15,10 @@ import numpy as np
 
 from simgap.sim2real.signals import Signals
 
-#: Effects the diagnosis can fit on a rigid robot (section 5 names).
+#: Joint effects that are candidates at every controlled joint (section 5 names; backlash is
+#: fitted by simulation, :mod:`motor_side`, on selected joints only; payloads are
+#: fitted at every body, see :func:`payload_locations`).
 JOINT_EFFECTS = ("joint_friction", "sensor_bias", "actuator_delay", "backlash")
-BODY_EFFECTS = ("payload",)
 
 
 @dataclass(frozen=True)

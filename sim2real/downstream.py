@@ -47,7 +47,6 @@ DEFAULT_SPECS = (
     "actuator_delay:all:delay=0.02",
     "sensor_bias:q2:bias=0.02",
 )
-MODELS = ("nominal", "identified", "true")
 COLUMNS = (
     "effect_spec", "identified_spec", "diag_shrink", "err_nominal_mm", "err_identified_mm",
     "err_true_mm", "change", "recovered", "failures_nominal", "failures_identified",
