@@ -28,6 +28,7 @@ from simgap.models.effects.spec import parse_spec, to_spec
 from simgap.sim2real.dataset import write_text_atomic
 from simgap.sim2real.diagnose import diagnose
 from simgap.sim2real.recorder import record
+from simgap.sim2real.truth_replay import truth_shrink
 
 EFFECT_TYPES = ("none", "joint_friction", "payload", "actuator_delay", "sensor_bias", "backlash",
                 "joint_elasticity", "link_elasticity")
@@ -49,6 +50,10 @@ NOISE_Q, NOISE_QD = 1e-4, 1e-3
 PAYLOAD_BODIES = {"arm6": ("link3", "link4", "link5", "ee"), "crane": ("link3", "ee")}
 PAYLOAD_MASS = {"arm6": (0.5, 5.0), "crane": (50.0, 500.0)}
 EQUIVALENT = {"link6": "ee"}
+#: A hidden effect is "detectable" in a run when replaying it (true parameters, simgap's
+#: implementation, :mod:`simgap.sim2real.truth_replay`) shrinks the held-out gap by this much:
+#: the diagnosis' own bar for naming an effect on its replay.
+DETECTABLE = 0.15
 #: The parameters CONTRACTS section 5 names per effect: the ones scored (the plant's other
 #: settings, such as a backlash's rotor inertia, are fixed in the benchmark).
 SECTION5_PARAMETERS = {
@@ -146,6 +151,13 @@ def run_case(case: int, seed: int, seconds: float) -> dict[str, Any]:
     t0 = time.process_time()
     out = diagnose(ds)
     cpu = time.process_time() - t0
+    truth = truth_shrink(ds, effects)
+    detectable = None if truth is None else bool(truth >= DETECTABLE)
+    if len(effects) == 2 and truth is not None:
+        # each effect of a pair must shrink what the other leaves by DETECTABLE
+        alone = [truth_shrink(ds, [e]) for e in effects]
+        detectable = None if None in alone else all(
+            (1.0 - truth) <= (1.0 - DETECTABLE) * (1.0 - a) for a in alone)
     found = [(out["effect"], EQUIVALENT.get(out["location"], out["location"]))]
     if "two_effect" in out:
         found = [(e["effect"], EQUIVALENT.get(e["location"], e["location"]))
@@ -170,6 +182,7 @@ def run_case(case: int, seed: int, seconds: float) -> dict[str, Any]:
         "param_flagged": ",".join(k for k, v in out.get("identifiable", {}).items() if not v),
         "false_pair": len(effects) < 2 and "two_effect" in out,
         "gap_before": out["gap_before"], "gap_after": out["gap_after"], "shrink": out["shrink"],
+        "truth_shrink": truth, "detectable": detectable,
         "cpu_s": cpu,
         "pcd_tip_gaps": json.dumps([r["tip_gap_m"] for r in out.get("link_elasticity_pcds", [])]),
     }
@@ -194,6 +207,8 @@ def summarise(rows: list[dict[str, Any]]) -> str:
     clean = [r for r in single if r["true_effect"] == "none"]
     shr = [r["shrink"] for r in eff if r["effect_ok"]]
     cpu = [r["cpu_s"] for r in rows]
+    seen = [r for r in eff if r.get("detectable") is not False]
+    unseen = [r for r in eff if r.get("detectable") is False]
     return f"""## sim2real-check: {len(rows)} cases
 
 {head}
@@ -202,7 +217,13 @@ def summarise(rows: list[dict[str, Any]]) -> str:
 - effect named correctly (single effects): {frac(eff, 'effect_ok')}
 - `none` on clean data: {frac(clean, 'effect_ok')}
 - location correct (single effects): {frac(eff, 'location_ok')}
-- both effects of a pair found: {frac(pairs, 'both_ok')}
+- single effects whose own replay (true parameters, `sim2real/truth_replay.py`) shrinks the
+  held-out gap by >= {DETECTABLE:.0%} (or has no such replay: link elasticity): named
+  {frac(seen, 'effect_ok')}, located {frac(seen, 'location_ok')}; the
+  {len(unseen)} others, which the run holds less evidence of: named {frac(unseen, 'effect_ok')}
+- both effects of a pair found: {frac(pairs, 'both_ok')}; of the pairs whose each effect, replayed
+  with its true parameters on top of the other, shrinks what the other leaves by >= {DETECTABLE:.0%}
+  (or has no such replay): {frac([r for r in pairs if r.get('detectable') is not False], 'both_ok')}
 - identifiable parameters within 15 % (delay within one sample), correctly named single
   effects: {frac(eff, 'param_ok')}; cases with a parameter flagged non-identifiable:
   {sum(bool(r.get('param_flagged')) for r in eff if r['effect_ok'])}

@@ -1,5 +1,8 @@
 """``diagnose(dataset)``: where the gap lies, which effect explains it, how far it shrinks.
 
+0. The run is prepared (:func:`simgap.sim2real.signals.prepare`): a ``qd`` that lags
+   ``dq/dt`` (a low-passed velocity) is replaced by differences of ``q``, with a note; the
+   low-pass' edge rows are left out of every fit and test.
 1. Where: :func:`simgap.sim2real.where.localise`.
 2. Which: every candidate (:mod:`candidates`) is fitted on the training blocks
    (:mod:`fit`); residual-domain fits are screened by their held-out inverse-dynamics
@@ -10,7 +13,8 @@
    times ``1 + PENALTY k`` (k fitted parameters). ``none`` when no candidate shrinks the
    held-out gap by :data:`MIN_SHRINK` and the residual by :data:`MIN_RESIDUAL_DROP` (or
    significantly, :func:`drop_test`). ``all`` joints (delay, friction) only when at least two joints
-   carry the effect significantly on their own.
+   carry the effect significantly on their own (a delay stays on ``all`` when the per-joint
+   tests' choice replays more than :data:`DELAY_MOVE_TOLERANCE` times worse).
 3. How far: ``gap_before``/``gap_after``/``shrink`` on the held-out blocks (joint and,
    with ``ee``, end-effector prediction error), and the same for the best two-effect model
    found by forward selection (:func:`_second_effect`) when a second effect is significant.
@@ -18,6 +22,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any
 
@@ -40,7 +45,7 @@ from simgap.sim2real.fit import (
     rattling,
 )
 from simgap.sim2real.motor_side import fit_joint_elasticity
-from simgap.sim2real.rollout import HORIZON, Hypothesis, gap, rollout_errors, window_starts
+from simgap.sim2real.rollout import HORIZON, Hypothesis, metric_gap, window_starts
 from simgap.sim2real.signals import Signals, ee_explained, prepare, residual_noise_floor
 from simgap.sim2real.where import localise
 
@@ -64,6 +69,9 @@ NAMED_MIN_EXCESS = 5.0
 #: replayed pair must leave under ``PAIR_GAIN`` of the single's gap (an elastic boom as
 #: the second: ``SECOND_EFFECT_GAIN``).
 PAIR_SHORTLIST = 4
+#: The delay's location from the per-joint tests replaces the best-replaying one unless its
+#: held-out score is more than this factor worse.
+DELAY_MOVE_TOLERANCE = 1.5
 #: Fewer held-out blocks than this (a run under ~15 s) are tested in quarter blocks.
 MIN_TEST_BLOCKS = 5
 PAIR_MIN_DROP = 0.2
@@ -191,9 +199,7 @@ def _ee_significant(sig: Signals, fit: Fit, base: Fit | None = None,
 
 def _replay_gap(sig: Signals, hyp: Hypothesis, starts: np.ndarray, horizon: int) -> float:
     """The held-out gap of ``hyp`` (:data:`GAP_METRIC_EE` with ``ee``, else :data:`GAP_METRIC`)."""
-    err = rollout_errors(sig, hyp, starts, horizon, with_ee=True)
-    err[:, :, sig.n:] /= sig.ee_lever
-    return gap(err)
+    return metric_gap(sig, hyp, starts, horizon)
 
 
 def _own_columns(sig: Signals, fit: Fit) -> list[int]:
@@ -352,10 +358,17 @@ def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
     if best.candidate.effect == "actuator_delay":
         loc, delay_tests = delay_location(sig, sig.ef)
         if loc != best.candidate.location:
-            best = fit_candidate(sig, Candidate("actuator_delay", loc))
-            best_gap = _replay_gap(sig, best.hypothesis, test_starts, horizon)
-            best_score = best_gap / gap_before * (1 + PENALTY * best.n_params)
-            scored.insert(0, (best, best_score, best_gap))
+            # The per-joint tests move the delay unless their choice replays far worse (a
+            # short run's few held-out blocks can leave a real delay's joints short of
+            # significance while the replay of the delay on all of them is near exact).
+            alt = fit_candidate(sig, Candidate("actuator_delay", loc))
+            alt_gap = _replay_gap(sig, alt.hypothesis, test_starts, horizon)
+            alt_score = alt_gap / gap_before * (1 + PENALTY * alt.n_params)
+            if alt_score <= DELAY_MOVE_TOLERANCE * best_score:
+                best, best_gap, best_score = alt, alt_gap, alt_score
+                scored.insert(0, (best, best_score, best_gap))
+            else:
+                scored.insert(1, (alt, alt_score, alt_gap))
     if best.candidate == Candidate("joint_friction", "all"):
         single = _friction_single(sig, best)
         if single is not None:
@@ -431,6 +444,8 @@ def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
         out["link_elasticity_pcds"] = _pcd_table(sig, pcd_fits, test_starts, horizon,
                                                  gap_before)
         out["tip_gap_metric"] = TIP_METRIC.format(f=elastic.FIT_FRACTION)
+    if sig.qd_note is not None:
+        out["notes"].append(sig.qd_note)
     if not named:
         out["notes"].append(
             f"no candidate shrinks the held-out gap by {MIN_SHRINK:.0%} (best: "
@@ -485,7 +500,15 @@ def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[
         ``((first refitted, second, pair gap) or None, the search log)``.
 
     """
-    cols = [j for j, n in enumerate(sig.nominal.robot.joint_names) if n != rattler]
+    motor = first.candidate.effect in MOTOR_SIDE
+    # A motor-side first effect has no residual-domain model: its joint's residual is left
+    # out of the second's fits (zero weight) and tests, as a rattling joint's is.
+    skip = {rattler} | ({first.candidate.location} if motor else set())
+    cols = [j for j, n in enumerate(sig.nominal.robot.joint_names) if n not in skip]
+    fit_sig = sig
+    if motor:
+        masked = np.array([n in skip for n in sig.nominal.robot.joint_names])
+        fit_sig = dataclasses.replace(sig, scale=np.where(masked, np.inf, sig.scale))
     same = (first.candidate.effect, first.candidate.location)
     base = first.yhat if first.yhat is not None else np.zeros_like(sig.ef)
     target = sig.ef - base
@@ -497,12 +520,12 @@ def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[
             continue
         if cand.location == "all" and cand.effect == first.candidate.effect:
             continue
-        f = fit_candidate(sig, cand, target)
+        f = fit_candidate(fit_sig, cand, target)
         r = _id_ratio(sig, target, f.yhat, cols) if cols else 1.0
         tried.append((f, r))
     tried.sort(key=lambda p: p[1] * (1 + PENALTY * p[0].n_params))
     shortlist = [f for f, _ in tried[:PAIR_SHORTLIST]]
-    if first.candidate.effect != "backlash":
+    if not motor:
         shortlist += [f for f, _ in tried[PAIR_SHORTLIST:] if _ee_significant(sig, f, first)[0]]
     log: list[dict[str, Any]] = []
     best: tuple[Fit, Fit, float] | None = None
@@ -519,9 +542,9 @@ def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[
         own = [j for j in _own_columns(sig, f2) if j in cols]
         rel, t, excess = drop_test(sig, target, sig.ef - pair_hat, own) if own else (0, 0, 0)
         ee_ok, ee_ratio, ee_excess = _ee_significant(sig, f2, f1)
-        # gear play offsets the encoder from the link like a bias: after a backlash the
-        # kinematic residual is no evidence for an encoder offset
-        ee_ok = ee_ok and first.candidate.effect != "backlash"
+        # gear play or a deflected spring offsets the encoder from the link like a bias:
+        # after a motor-side effect the kinematic residual is no evidence for an encoder offset
+        ee_ok = ee_ok and not motor
         ok = _significant(rel, t, excess) or ee_ok
         entry = {"effect": f2.candidate.effect, "location": f2.candidate.location,
                  "relative_drop": rel, "t": t, "excess": excess, "ee_ratio": ee_ratio,

@@ -336,7 +336,12 @@ def rattle_index(sig: Signals) -> tuple[np.ndarray, np.ndarray]:
     mm = sig.nominal.model.mass_matrix(sig.qf[sig.qf.shape[0] // 2])
     inertia = np.diag(np.asarray(mm))
     hf = sig.a - sig.lp(sig.a)
-    rows = sig.train | sig.test
+    # Every row but the delay margin and the last few: a run that starts at rest with the
+    # link in the middle of its play crosses it first thing, within the filter-edge rows that
+    # the fits leave out (the low-pass' ringing there is alike on every joint, so it raises
+    # no joint above the median).
+    rows = np.zeros(hf.shape[0], bool)
+    rows[int(np.ceil(MAX_DELAY / sig.dt)) + 1:-5] = True
     acc = np.sqrt(np.mean(hf[rows] ** 2, axis=0))
     return acc * inertia / sig.scale, acc / max(float(np.median(acc)), 1e-12)
 

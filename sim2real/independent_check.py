@@ -26,13 +26,44 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from simgap.sim2real.check import EQUIVALENT, _param_error, read_rows
+from simgap.models.effects import (
+    ActuatorDelay,
+    Backlash,
+    JointElasticity,
+    JointFriction,
+    Payload,
+    SensorBias,
+)
+from simgap.models.effects.base import Effect
+from simgap.sim2real.check import DETECTABLE, EQUIVALENT, _param_error, read_rows
 from simgap.sim2real.dataset import load, save, write_text_atomic
-from simgap.sim2real.independent import EFFECTS, draw_case, generate
+from simgap.sim2real.independent import EFFECTS, Case, draw_case, generate
+from simgap.sim2real.truth_replay import truth_shrink
 
 #: Per-variant columns of the breakdown table.
 VARIANTS = ("robot", "rate", "qd_source", "ee", "controller", "friction_model")
 CSV_NAME, MD_NAME = "independent.csv", "independent.md"
+
+
+def true_effects(case: Case) -> list[Effect]:
+    """``case``'s hidden effect as the simgap effect closest to it, true parameters."""
+    p, loc = case.params, case.location
+    if case.effect == "none":
+        return []
+    if case.effect == "joint_friction":
+        return [JointFriction(location=loc, coulomb=p["coulomb"], viscous=p["viscous"])]
+    if case.effect == "payload":
+        return [Payload(location=loc, mass=p["mass"])]
+    if case.effect == "actuator_delay":
+        return [ActuatorDelay(location=loc, delay=p["delay"])]
+    if case.effect == "sensor_bias":
+        return [SensorBias(location=loc, bias=p["bias"])]
+    if case.effect == "backlash":
+        return [Backlash(location=loc, width=p["width"], rotor=case.hidden["rotor"])]
+    if case.effect == "joint_elasticity":
+        return [JointElasticity(location=loc, stiffness=p["stiffness"], damping=p["damping"],
+                                rotor=p["rotor"])]
+    raise ValueError(f"unknown effect {case.effect!r}")
 
 
 def score(case: Any, out: dict[str, Any], dt: float) -> dict[str, Any]:
@@ -75,6 +106,7 @@ def run_case(index: int, seed: int, seconds: float, out_dir: Path | None = None
         out = {"effect": "inconclusive", "location": "-", "parameters": {}, "gap_before": None,
                "gap_after": None, "shrink": None, "ranking": [], "notes": [str(err)]}
     cpu = time.process_time() - t0
+    truth = truth_shrink(ds, true_effects(case))
     if out_dir is not None:
         write_text_atomic(out_dir / "json" / f"case_{index:04d}.json",
                           json.dumps({"case": case.as_dict(), "diagnosis": out}, indent=1))
@@ -88,9 +120,16 @@ def run_case(index: int, seed: int, seconds: float, out_dir: Path | None = None
         "observable": case.hidden.get("observable", ""),
         **score(case, out, ds.dt), "parameters": json.dumps(out["parameters"]),
         "gap_before": out["gap_before"], "gap_after": out["gap_after"],
-        "shrink": out["shrink"], "cpu_s": cpu, "top3": " ".join(top),
+        "shrink": out["shrink"], "truth_shrink": truth,
+        "detectable": None if truth is None else bool(truth >= DETECTABLE),
+        "cpu_s": cpu, "top3": " ".join(top),
         "notes": " | ".join(out.get("notes", [])),
     }
+
+
+def _truth_note(row: dict[str, Any]) -> str:
+    t = row.get("truth_shrink")
+    return "" if t in (None, "") else f", truth shrinks {float(t):.0%}"
 
 
 def _frac(rows: list[dict[str, Any]], key: str) -> str:
@@ -124,10 +163,13 @@ def summarise(rows: list[dict[str, Any]]) -> str:
     wrong = [f"- case {r['case']}: {r['robot']} {r['true_effect']}:{r['true_location']} "
              f"{r['truth']} ({r['rate']:g} Hz, qd {r['qd_source']}, ee {r['ee']}, "
              f"{r['controller']}"
-             f"{', unobservable by construction' if r.get('observable') is False else ''})"
+             f"{', unobservable by construction' if r.get('observable') is False else ''}"
+             f"{_truth_note(r)})"
              f" -> {r['found_effect']}:{r['found_location']}; top "
              f"{r['top3']}" for r in rows if not r["effect_ok"] or r["location_ok"] is False]
     cpu = [float(r["cpu_s"]) for r in rows]
+    seen = [r for r in eff if r.get("detectable") is True]
+    unseen = [r for r in eff if r.get("detectable") is False]
     return f"""## sim2real-independent: {len(rows)} cases
 
 {head}
@@ -136,6 +178,10 @@ def summarise(rows: list[dict[str, Any]]) -> str:
 - effect named correctly (effects): {_frac(eff, 'effect_ok')}
 - `none` on clean data: {_frac(clean, 'effect_ok')}
 - location correct (effects): {_frac(eff, 'location_ok')}
+- detectable effects (the true effect itself, replayed by simgap with its true parameters,
+  shrinks the held-out gap by >= {DETECTABLE:.0%}; `sim2real/truth_replay.py`): named
+  {_frac(seen, 'effect_ok')}, located {_frac(seen, 'location_ok')}; the others (the run holds
+  less evidence of them than that): named {_frac(unseen, 'effect_ok')}
 - parameters within 15 % (delay within one sample), correctly named: {_frac(eff, 'param_ok')}
 - relative parameter error (largest over the parameters): {perr or 'n/a'}
 - median held-out shrink, correctly named: {np.median(shr) if shr else float('nan'):.1%}

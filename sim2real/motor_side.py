@@ -260,6 +260,8 @@ class _Problem:
         nominal = rollout_errors(sig, Hypothesis(), self.starts, self.horizon)
         #: Cauchy loss scale, rad or m: the nominal model's median error on the fit windows.
         self.scale = max(float(np.median(np.abs(nominal))), SCALE_FLOOR)
+        #: log parameters of a known effect (set by :func:`true_problem`), else ``None``.
+        self.true_x: np.ndarray | None = None
 
     def hypothesis(self, x: np.ndarray, mode: str, starts: np.ndarray) -> Hypothesis:
         eff = self.build(np.exp(x))
@@ -273,6 +275,12 @@ class _Problem:
         hidden = link_states(self.sig, plant, self.joint, starts, mode, self.loaded(eff),
                              observed)
         return Hypothesis((eff,), label=f"{eff.name}:{self.joint}", hidden=hidden)
+
+    def true_hypothesis(self, mode: str) -> Hypothesis:
+        """The replay of :attr:`true_x` in ``mode``, for every window of the run."""
+        if self.true_x is None:
+            raise ValueError("no true parameters: build the problem with true_problem()")
+        return self.hypothesis(self.true_x, mode, _all_starts(self.sig, self.horizon))
 
     def residual(self, x: np.ndarray, mode: str) -> np.ndarray:
         try:
@@ -374,8 +382,7 @@ def _check_joint(sig: Signals, joint: str) -> None:
                          f"{list(sig.nominal.robot.joint_names)}")
 
 
-def fit_backlash(sig: Signals, joint: str) -> Fit:
-    """Gear play on ``joint``: ``width`` and ``rotor`` from open-loop replays (see module)."""
+def _backlash_problem(sig: Signals, joint: str) -> _Problem:
     _check_joint(sig, joint)
 
     def build(p: np.ndarray) -> Effect:
@@ -385,7 +392,12 @@ def fit_backlash(sig: Signals, joint: str) -> Fit:
         half = 0.5 * eff.width
         return [(half, half + MAX_PENETRATION), (-half - MAX_PENETRATION, -half)]
 
-    problem = _Problem(sig, joint, build, loaded)
+    return _Problem(sig, joint, build, loaded)
+
+
+def fit_backlash(sig: Signals, joint: str) -> Fit:
+    """Gear play on ``joint``: ``width`` and ``rotor`` from open-loop replays (see module)."""
+    problem = _backlash_problem(sig, joint)
     grid = [np.log([w, ROTOR_GUESS]) for w in WIDTH_GRID]
     lower = np.log([WIDTH_GRID[0] / 2, 1e-4])
     upper = np.log([WIDTH_GRID[-1] * 2, 10.0])
@@ -399,10 +411,8 @@ def _link_inertia(sig: Signals, joint: str) -> float:
     return float(mm[j, j])
 
 
-def fit_joint_elasticity(sig: Signals, joint: str) -> Fit:
-    """Transmission compliance on ``joint``: ``stiffness``, ``damping``, ``rotor`` (see module)."""
+def _elastic_problem(sig: Signals, joint: str) -> _Problem:
     _check_joint(sig, joint)
-    inertia = _link_inertia(sig, joint)
     effort = float(sig.scale[sig.nominal.robot.joint_names.index(joint)])
 
     def build(p: np.ndarray) -> Effect:
@@ -413,7 +423,31 @@ def fit_joint_elasticity(sig: Signals, joint: str) -> Fit:
         span = MAX_PENETRATION + 2.0 * effort / eff.stiffness
         return [(-span, span)]
 
-    problem = _Problem(sig, joint, build, loaded)
+    return _Problem(sig, joint, build, loaded)
+
+
+def true_problem(sig: Signals, eff: Backlash | JointElasticity) -> _Problem:
+    """The fit problem of ``eff``'s kind and joint, ``true_x`` set to its own parameters.
+
+    For a benchmark's yardstick (:mod:`simgap.sim2real.truth_replay`): the true effect,
+    replayed with the link-side estimates the fit would use.
+    """
+    if isinstance(eff, Backlash):
+        problem = _backlash_problem(sig, eff.location)
+        values = [eff.width, eff.rotor]
+    elif isinstance(eff, JointElasticity):
+        problem = _elastic_problem(sig, eff.location)
+        values = [eff.stiffness, eff.damping, eff.rotor]
+    else:
+        raise ValueError(f"not a motor-side effect: {eff.name!r}")
+    problem.true_x = np.log(np.asarray(values, float))
+    return problem
+
+
+def fit_joint_elasticity(sig: Signals, joint: str) -> Fit:
+    """Transmission compliance on ``joint``: ``stiffness``, ``damping``, ``rotor`` (see module)."""
+    problem = _elastic_problem(sig, joint)
+    inertia = _link_inertia(sig, joint)
     grid = []
     for f in ELASTIC_FREQS:
         for rotor in np.asarray(ELASTIC_ROTOR_FRACTIONS) * inertia:

@@ -166,6 +166,18 @@ def _replay(plant: Plant, starts: np.ndarray, horizon: int, u_all: np.ndarray, b
             out[w] = np.clip(np.nan_to_num(out[w], nan=DIVERGED), -DIVERGED, DIVERGED)
 
 
+def metric_gap(sig: Signals, hyp: Hypothesis, starts: np.ndarray, horizon: int) -> float:
+    """The diagnosis' gap of ``hyp`` on windows ``starts`` (rad or m).
+
+    RMS joint error, with the end-effector error (m) divided by the robot's largest lever as
+    more columns when the run measured ``ee`` (``gap_metric`` of the diagnosis' JSON says it
+    in words).
+    """
+    err = rollout_errors(sig, hyp, starts, horizon, with_ee=True)
+    err[:, :, sig.n:] /= sig.ee_lever
+    return gap(err)
+
+
 def gap(errors: np.ndarray) -> float:
     """RMS of prediction errors over windows, steps and joints."""
     return float(np.sqrt(np.mean(errors**2))) if errors.size else float("nan")

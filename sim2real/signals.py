@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +21,16 @@ HOLDOUT_EVERY = 3
 MIN_SECONDS = 3.0
 #: Largest actuator delay searched, s.
 MAX_DELAY = 0.05
+#: Rows within this many cutoff periods of either end are left out of every fit and test:
+#: the zero-phase low-pass rings there on the differentiated encoder noise (a run whose
+#: ``qd`` is ``q`` differentiated at 1 kHz rings at hundreds of times its interior noise).
+EDGE_PERIODS = 3.0
+#: A ``qd`` column that lags ``dq/dt`` (central differences of ``q``) by more than this many
+#: samples is a low-passed velocity: it is replaced by the backward differences of ``q``
+#: (its lag would read as an actuator delay). A backward difference lags half a sample, as
+#: does the velocity of a semi-implicit Euler integrator (MuJoCo's ``Euler`` and
+#: ``implicitfast``), whose ``qpos`` steps by ``dt qvel``: both are kept as recorded.
+QD_LAG_MIN = 0.75
 
 
 @dataclass
@@ -43,6 +54,9 @@ class Signals:
             ``|dFK/dq_j|`` over the joints; ee errors divided by it are joint-like.
         ee_noise: noise floor of the kinematic residual ``ee - ee_fk`` after the low-pass,
             m (RMS per axis, estimated from its high-frequency part), 0 without ``ee``.
+        qd_note: why the run's ``qd`` was replaced by differences of ``q`` (see
+            :data:`QD_LAG_MIN`), or ``None`` (it was used as recorded); :attr:`dataset` is
+            then a copy with the replacement (the caller's run is untouched).
 
     """
 
@@ -68,6 +82,7 @@ class Signals:
     ee_res: np.ndarray | None = None
     ee_noise: float = 0.0
     ee_lever: float = 1.0
+    qd_note: str | None = None
 
     def lp(self, x: np.ndarray) -> np.ndarray:
         """The same low-pass as :attr:`ef`, along axis 0."""
@@ -105,6 +120,21 @@ def ee_noise_floor(resid: np.ndarray, dt: float, cutoff: float) -> float:
     return float(np.sqrt(np.mean(white**2 * kept)))
 
 
+def velocity_lag(q: np.ndarray, qd: np.ndarray, dt: float, cutoff: float) -> float:
+    """How long (s) ``qd`` lags the central-difference velocity of ``q``, over all joints.
+
+    Least squares on ``qd ~ g - tau dg/dt`` with ``g`` the central differences of ``q``,
+    both low-passed at ``cutoff`` Hz, away from the filter's edges.
+    """
+    g = lowpass(np.gradient(q, dt, axis=0), dt, cutoff)
+    v = lowpass(qd, dt, cutoff)
+    dg = np.gradient(g, dt, axis=0)
+    edge = int(np.ceil(EDGE_PERIODS / (cutoff * dt)))
+    rows = slice(edge, max(edge + 1, q.shape[0] - edge))
+    den = float(np.sum(dg[rows] ** 2))
+    return float(-np.sum((v[rows] - g[rows]) * dg[rows]) / den) if den > 0 else 0.0
+
+
 def prepare(ds: Dataset, nominal: NominalModel) -> Signals:
     """Residuals and split of ``ds`` against ``nominal``.
 
@@ -122,14 +152,23 @@ def prepare(ds: Dataset, nominal: NominalModel) -> Signals:
         raise ValueError(f"inconclusive: the run lasts {seconds:.2f} s; at least {MIN_SECONDS} s "
                          "are needed")
     cutoff = min(CUTOFF, 0.2 / dt)
+    lag = velocity_lag(ds.q, ds.qd, dt, cutoff)
+    qd_note = None
+    if lag > QD_LAG_MIN * dt:
+        back = np.diff(ds.q, axis=0, prepend=ds.q[:1]) / dt
+        back[0] = back[1]
+        ds = dataclasses.replace(ds, qd=back)
+        qd_note = (f"the run's qd lags dq/dt by {lag * 1e3:.2g} ms ({lag / dt:.2g} samples: a "
+                   "low-passed velocity); the diagnosis used backward differences of q instead")
     e, a = nominal.residual(ds.q, ds.qd, ds.u, dt)
     rows = e.shape[0]
-    skip = int(np.ceil(MAX_DELAY / dt)) + 1
+    edge = int(np.ceil(EDGE_PERIODS / (cutoff * dt)))
+    skip = max(int(np.ceil(MAX_DELAY / dt)) + 1, edge)
     block = max(int(round(BLOCK / dt)), 10)
     idx = np.arange(rows)
     held = (idx // block) % HOLDOUT_EVERY == HOLDOUT_EVERY - 1
     valid = idx >= skip
-    valid[-5:] = False
+    valid[-max(5, edge):] = False
     ee = eef = ee_fk = ee_res = None
     ee_noise = 0.0
     if ds.ee is not None:
@@ -142,7 +181,7 @@ def prepare(ds: Dataset, nominal: NominalModel) -> Signals:
         ds, nominal, dt, cutoff, ds.q[:-1], ds.qd[:-1], ds.u[:-1], a, e,
         lowpass(e, dt, cutoff), lowpass(ds.q, dt, 2 * cutoff), lowpass(ds.qd, dt, 2 * cutoff),
         valid & ~held, valid & held, skip, nominal.effort.copy(), ee, eef, ee_fk, ee_res,
-        ee_noise,
+        ee_noise, qd_note=qd_note,
     )
     if ee is not None:
         rows = np.arange(0, ds.q.shape[0], max(1, ds.q.shape[0] // 200))

@@ -68,3 +68,19 @@ def test_where_reports_the_kinematic_offset_of_a_bias(arm6) -> None:
     clean = localise(prepare(record(arm6, (), seconds=4.0, seed=2, **NOISE), nominal))["ee"]
     offset = np.linalg.norm(biased["kinematic_residual_mean"])
     assert offset > 50 * max(clean["noise_floor"], np.linalg.norm(clean["kinematic_residual_mean"]))
+
+
+def test_delay_stays_where_it_replays_when_the_joint_tests_point_elsewhere(arm6, monkeypatch
+                                                                            ) -> None:
+    """A per-joint test's choice that replays far worse does not move a delay off ``all``."""
+    import importlib
+
+    diag = importlib.import_module("simgap.sim2real.diagnose")  # the package exports the function
+
+    ds = record(arm6, ("actuator_delay:all:delay=0.02",), seconds=SECONDS, seed=5, **NOISE)
+    assert diagnose(ds, two_effects=False)["location"] == "all"
+    monkeypatch.setattr(diag, "delay_location", lambda sig, target: ("q6", []))
+    out = diag.diagnose(ds, two_effects=False)
+    assert (out["effect"], out["location"]) == ("actuator_delay", "all")
+    moved = [r for r in out["ranking"] if (r["effect"], r["location"]) == ("actuator_delay", "q6")]
+    assert moved and moved[0]["score"] > diag.DELAY_MOVE_TOLERANCE * out["ranking"][0]["score"]

@@ -107,3 +107,12 @@ def test_friction_on_every_joint_is_one_explanation(arm6) -> None:
     assert fit.parameters["coulomb_q2"] == pytest.approx(2.0, rel=0.15)
     out = diagnose(ds, two_effects=False)
     assert (out["effect"], out["location"]) == ("joint_friction", "all")
+
+
+def test_spring_is_not_padded_with_an_encoder_offset(arm6) -> None:
+    """After a joint elasticity, the link's deflection seen on ``ee`` is no second effect."""
+    ds = record(arm6, ("joint_elasticity:q4:stiffness=10120,damping=34.34,rotor=2.011",),
+                seconds=SECONDS, seed=4, **NOISE)
+    out = diagnose(ds)
+    assert (out["effect"], out["location"]) == ("joint_elasticity", "q4")
+    assert "two_effect" not in out
