@@ -1,14 +1,13 @@
 """The independent data generator and its runner (no diagnosis is run here)."""
 
-from dataclasses import replace
 
 import numpy as np
 import pytest
+from independent_cases import make_case
 
 from simgap.sim2real.dataset import load, save
 from simgap.sim2real.independent import (
     PHYSICS_RATE,
-    Case,
     _Machine,
     bias_observable,
     draw_case,
@@ -17,13 +16,7 @@ from simgap.sim2real.independent import (
 )
 from simgap.sim2real.independent_check import read_rows, run_independent, score
 
-
-def _case(**kw) -> Case:
-    base = Case(robot="arm6", effect="none", location="-", params={}, rate=250.0,
-                qd_source="sensor", ee="noisy", controller="pd_viapoints", noise_q=1e-5,
-                quantum_q=2 * np.pi / 2**18, noise_qd=1e-3, noise_ee=1e-3, bandwidth=2.0,
-                seconds=3.0, seed=3)
-    return replace(base, **kw)
+_case = make_case
 
 
 @pytest.mark.parametrize("qd_source,ee", [("sensor", "noisy"), ("diff", "none"),

@@ -1,9 +1,8 @@
 """Preparing a run for diagnosis (velocity source, filter edges) and the truth-replay yardstick."""
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
+from independent_cases import make_case
 
 import simgap
 from simgap.models.effects import ActuatorDelay, LinkElasticity, SensorBias
@@ -16,11 +15,7 @@ from simgap.sim2real.truth_replay import truth_shrink
 
 
 def _case(**kw) -> Case:
-    base = Case(robot="arm6", effect="none", location="-", params={}, rate=500.0,
-                qd_source="sensor", ee="none", controller="pd_viapoints", noise_q=1e-5,
-                quantum_q=2 * np.pi / 2**18, noise_qd=1e-3, noise_ee=1e-3, bandwidth=2.0,
-                seconds=4.0, seed=5)
-    return replace(base, **kw)
+    return make_case(**{"rate": 500.0, "ee": "none", "seconds": 4.0, "seed": 5, **kw})
 
 
 @pytest.fixture(scope="module")
