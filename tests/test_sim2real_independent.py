@@ -1,6 +1,5 @@
 """The independent data generator and its runner (no diagnosis is run here)."""
 
-
 import numpy as np
 import pytest
 from independent_cases import make_case
