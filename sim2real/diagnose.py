@@ -8,7 +8,8 @@
    (:mod:`fit`); residual-domain fits are screened by their held-out inverse-dynamics
    residual (a sensor bias also by the kinematic residual ``ee - FK(q)`` when the run
    has ``ee``), then the shortlist and the motor-side fits (backlash, joint elasticity:
-   :mod:`motor_side`, on the joints whose residual stands above the noise floor) are
+   :mod:`motor_side`, on the joints whose residual stands above the noise floor, or on the
+   one joint that carries :data:`LONE_JOINT_SHARE` of the gap when nothing else replays it) are
    replayed open loop on the held-out blocks (:mod:`rollout`). Score: held-out gap ratio
    times ``1 + PENALTY k`` (k fitted parameters). ``none`` when no candidate shrinks the
    held-out gap by :data:`MIN_SHRINK` and the residual by :data:`MIN_RESIDUAL_DROP` (or
@@ -72,6 +73,9 @@ PAIR_SHORTLIST = 4
 #: The delay's location from the per-joint tests replaces the best-replaying one unless its
 #: held-out score is more than this factor worse.
 DELAY_MOVE_TOLERANCE = 1.5
+#: A joint carrying this share of the multi-step error (``where``) while nothing replays the
+#: run has its transmission (joint elasticity, backlash) fitted even below the noise floor.
+LONE_JOINT_SHARE = 0.85
 #: Fewer held-out blocks than this (a run under ~15 s) are tested in quarter blocks.
 MIN_TEST_BLOCKS = 5
 PAIR_MIN_DROP = 0.2
@@ -354,6 +358,25 @@ def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
         scored.append((f, ratio * (1 + PENALTY * f.n_params), g))
     scored.sort(key=lambda p: (_tier(p, rattler, free, gap_before), p[1]))
     best, best_score, best_gap = scored[0]
+    lone = shares[0] if where["joints"][shares[0]]["share"] >= LONE_JOINT_SHARE else None
+    if (lone is not None and best_gap > (1.0 - MIN_SHRINK) * gap_before
+            and not elastic.applicable(robot)):
+        # Nothing replays a gap that lies on one joint: its transmission is tried even where
+        # its residual is at the noise floor (a stiff spring's resonance sits near the
+        # residual's cutoff; a loaded play shows only in the replay).
+        tried = {f.candidate for f in short}
+        for cand in (Candidate("joint_elasticity", lone), Candidate("backlash", lone)):
+            if cand in tried:
+                continue
+            f = (fit_joint_elasticity(sig, lone) if cand.effect == "joint_elasticity"
+                 else fit_backlash(sig, lone))
+            g = _replay_gap(sig, f.hypothesis, test_starts, horizon)
+            entry = (f, g / gap_before * (1 + PENALTY * f.n_params), g)
+            if g <= (1.0 - MIN_SHRINK) * gap_before and entry[1] < scored[0][1]:
+                scored.insert(0, entry)
+            else:
+                scored.append(entry)
+        best, best_score, best_gap = scored[0]
     delay_tests = None
     if best.candidate.effect == "actuator_delay":
         loc, delay_tests = delay_location(sig, sig.ef)

@@ -84,3 +84,13 @@ def test_delay_stays_where_it_replays_when_the_joint_tests_point_elsewhere(arm6,
     assert (out["effect"], out["location"]) == ("actuator_delay", "all")
     moved = [r for r in out["ranking"] if (r["effect"], r["location"]) == ("actuator_delay", "q6")]
     assert moved and moved[0]["score"] > diag.DELAY_MOVE_TOLERANCE * out["ranking"][0]["score"]
+
+
+def test_stiff_spring_on_the_slide_is_found_where_the_gap_lies(arm6) -> None:
+    """A stiff q3 spring leaves its residual at the noise floor; the gap on q3 still finds it."""
+    spec = "joint_elasticity:q3:stiffness=1.119e6,damping=267.6,rotor=7.673"
+    ds = record(arm6, (spec,), seconds=12.0, seed=2, **NOISE)
+    out = diagnose(ds, two_effects=False)
+    assert out["where"]["joints"]["q3"]["share"] > 0.85
+    assert (out["effect"], out["location"]) == ("joint_elasticity", "q3")
+    assert out["shrink"] > 0.3
