@@ -16,12 +16,26 @@
   with the inputs already sent (they are what acts until the new one arrives), and the
   reference is read ``delay`` later; the delay is rounded to physics steps of the robot's
   timestep, as the plant does.
+* ``joint_elasticity`` and ``backlash`` (the encoder reads a motor coupled to the link): their
+  stiff limit. The OCP stays rigid, with the ``rotor`` added to the joint's armature (what
+  a stiff transmission makes of it), and its state is the *link* side: before each solve
+  the link position is estimated as the motor reading minus the transmission's deflection
+  under the torque it passes, ``tau_s = u - rotor qdd`` (``qdd`` from the corrected model
+  under the input now acting): ``tau_s / stiffness`` for a spring, ``width / 2
+  tanh(tau_s / tau_p)`` for gear play (``tau_p`` = :data:`PLAY_TORQUE_SCALE` of the joint's
+  effort: within it the link floats in the play and the sign of the contact is unsure).
+  The oscillation of the spring itself and the free flight across the play are left out,
+  so this holds for a spring whose resonance (:func:`transmission_resonance_hz`) lies
+  above the MPC's sampling rate; below it :meth:`CorrectedMPCPolicy.from_env` warns
+  (measured on arm6, ``results/sim2real/downstream.md``: on a 24 Hz q2 spring the identified
+  model tracked 35 % better than the nominal one, on a 12 Hz q1 spring 15 % worse).
 * ``none``: nothing. Any other effect raises ``ValueError`` (not supported yet).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -41,7 +55,11 @@ from simgap.mpc.policy import MPCPolicy
 from simgap.mpc.solvers import SolverSpec
 
 #: Effects this module can put into the MPC's model.
-SUPPORTED = ("none", "payload", "joint_friction", "sensor_bias", "actuator_delay")
+SUPPORTED = ("none", "payload", "joint_friction", "sensor_bias", "actuator_delay",
+             "joint_elasticity", "backlash")
+#: Transmitted torque, as a fraction of the joint's effort, over which the side of the gear
+#: play the link rests on goes from one end to the other (the ``tanh`` scale).
+PLAY_TORQUE_SCALE = 0.02
 #: Smallest velocity scale of the smooth Coulomb friction, rad/s (m/s for a slide).
 MIN_VELOCITY_SCALE = 0.02
 #: The stiffest friction slope ``coulomb / v_s`` times ``h max(M^-1)`` allowed (RK4 is
@@ -59,6 +77,9 @@ class ModelCorrection:
         bias: encoder offset per joint, rad (m), subtracted from measurements.
         delay: input dead time per joint, s.
         effects: the effects it was built from.
+        compliance: transmission compliance per joint (``1 / stiffness``), rad/(N m), m/N.
+        half_play: half the gear play per joint, rad (m).
+        rotor: motor-side inertia added to each joint's armature, kg m^2 (kg).
 
     """
 
@@ -68,6 +89,15 @@ class ModelCorrection:
     bias: np.ndarray
     delay: np.ndarray
     effects: tuple[Effect, ...]
+    compliance: np.ndarray | None = None
+    half_play: np.ndarray | None = None
+    rotor: np.ndarray | None = None
+
+    @property
+    def has_transmission(self) -> bool:
+        """True when some joint's encoder reads a motor that deflects from its link."""
+        return bool(any(a is not None and np.any(a > 0)
+                        for a in (self.compliance, self.half_play)))
 
     @property
     def has_friction(self) -> bool:
@@ -154,6 +184,7 @@ def correction(robot: Robot, effects: Sequence[str | Effect]) -> ModelCorrection
     """
     n = len(robot.joint_names)
     coulomb, viscous, bias, delay = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+    compliance, half_play, rotor = np.zeros(n), np.zeros(n), np.zeros(n)
     chain = robot.chain
     effs = tuple(make_effect(e, robot) for e in effects)
     for e in effs:
@@ -172,8 +203,47 @@ def correction(robot: Robot, effects: Sequence[str | Effect]) -> ModelCorrection
         elif e.name == "actuator_delay":
             idx = joint_index(robot, joint_locations(e, robot))
             delay[idx] = np.maximum(delay[idx], float(e.delay))
+        elif e.name in ("joint_elasticity", "backlash"):
+            idx = joint_index(robot, joint_locations(e, robot))
+            rotor[idx] += float(e.rotor)
+            if e.name == "joint_elasticity":
+                compliance[idx] += 1.0 / float(e.stiffness)
+            else:
+                half_play[idx] += 0.5 * float(e.width)
+    if np.any(rotor > 0):
+        chain = armature_chain(chain, rotor)
     corrected = robot if chain is robot.chain else Robot(robot.name, robot.params, chain)
-    return ModelCorrection(corrected, coulomb, viscous, bias, delay, effs)
+    return ModelCorrection(corrected, coulomb, viscous, bias, delay, effs, compliance,
+                           half_play, rotor)
+
+
+def transmission_resonance_hz(corr: ModelCorrection) -> np.ndarray:
+    """Per joint: the motor-on-spring resonance ``sqrt(k (1/rotor + 1/M_jj)) / 2 pi``, Hz.
+
+    ``M_jj`` is the nominal link inertia at the middle of the joint ranges; ``inf`` on joints
+    without a spring.
+    """
+    n = len(corr.bias)
+    out = np.full(n, np.inf)
+    if corr.compliance is None or not np.any(corr.compliance > 0):
+        return out
+    lo, hi = corr.robot.chain.limits()
+    rotor = np.zeros(n) if corr.rotor is None else corr.rotor
+    m = np.diag(np.asarray(corr.robot.analytic().mass_matrix(0.5 * (lo + hi)))) - rotor
+    spring = corr.compliance > 0
+    k = 1.0 / corr.compliance[spring]
+    out[spring] = np.sqrt(k * (1.0 / rotor[spring] + 1.0 / m[spring])) / (2 * np.pi)
+    return out
+
+
+def armature_chain(chain: Chain, rotor: np.ndarray) -> Chain:
+    """``chain`` with ``rotor`` (per joint, kg m^2 or kg) added to its joints' armature."""
+    rotor = np.asarray(rotor, float)
+    if rotor.shape != (len(chain.joints),) or not np.all(np.isfinite(rotor)) or np.any(rotor < 0):
+        raise ValueError(f"rotor must be {len(chain.joints)} finite values >= 0, got {rotor}")
+    joints = tuple(dataclasses.replace(j, armature=j.armature + float(r))
+                   for j, r in zip(chain.joints, rotor, strict=True))
+    return dataclasses.replace(chain, joints=joints)
 
 
 def velocity_scale(robot: Robot, coulomb: np.ndarray, step: float, samples: int = 200,
@@ -245,6 +315,10 @@ class CorrectedMPCPolicy:
             mpc.reference = lambda t: base(np.asarray(t) + lag)
         self._fd = build_recursive(corr.robot.chain).forward_dynamics
         self._extra = mpc.ocp.extra_force  # the predictor uses the OCP's friction model
+        n = self.effort.size
+        self._compliance = np.zeros(n) if corr.compliance is None else corr.compliance
+        self._half_play = np.zeros(n) if corr.half_play is None else corr.half_play
+        self._rotor = np.zeros(n) if corr.rotor is None else corr.rotor
         self.reset()
 
     @classmethod
@@ -258,6 +332,14 @@ class CorrectedMPCPolicy:
                 raise ValueError(f"env {base!r} has no attribute {attr!r} that the MPC needs")
         corr = correction(base.robot, effects)
         cfg = config or OCPConfig(interval=2 * base.dt)
+        res = transmission_resonance_hz(corr)
+        if np.any(res < 1.0 / cfg.interval):
+            j = int(np.argmin(res))
+            warnings.warn(
+                f"joint_elasticity on {corr.robot.joint_names[j]} resonates at {res[j]:.3g} Hz, "
+                f"below the MPC's {1.0 / cfg.interval:.3g} Hz sampling rate: its stiff-limit "
+                "model (rigid, rotor as armature, deflection removed from the encoder) may "
+                "track worse than the nominal one", stacklevel=2)
         extra = None
         if corr.has_friction:
             scale = velocity_scale(corr.robot, corr.coulomb, cfg.interval / cfg.rk4_steps)
@@ -310,11 +392,28 @@ class CorrectedMPCPolicy:
             x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         return x[:n], x[n:]
 
+    def link_position(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """The link positions under motor readings ``q``: minus the transmissions' deflection.
+
+        The deflection is that of the torque the transmission passes now, ``tau_s = u -
+        rotor qdd``, with ``u`` the input acting (the last one sent, or the one a delay
+        still holds) and ``qdd`` the corrected model's acceleration under it.
+        """
+        if not self.corr.has_transmission:
+            return q
+        u = self._torque_at(len(self._sent) * self.env_substeps, self.delay_steps)
+        force = u if self._extra is None else u + np.asarray(self._extra(q, qd)).ravel()
+        qdd = np.asarray(self._fd(q, qd, force)).ravel()
+        tau_s = u - self._rotor * qdd
+        scale = PLAY_TORQUE_SCALE * self.effort
+        return q - self._compliance * tau_s - self._half_play * np.tanh(tau_s / scale)
+
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """The action for ``obs`` after removing the bias and predicting over the delay."""
+        """The action for ``obs`` after removing bias and deflection, predicting over the delay."""
         obs = np.array(obs, dtype=float)
         sq, sqd = self.obs_slices["q"], self.obs_slices["qd"]
         obs[sq] = obs[sq] - self.corr.bias
+        obs[sq] = self.link_position(obs[sq], obs[sqd])
         if self.delay_steps.any():
             obs[sq], obs[sqd] = self.predict(obs[sq], obs[sqd])
         action = self.mpc.act(obs)

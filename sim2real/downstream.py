@@ -47,6 +47,8 @@ DEFAULT_SPECS = (
     "actuator_delay:all:delay=0.02",
     "sensor_bias:q2:bias=0.02",
 )
+#: ``recovered`` is reported only where the true model cuts the nominal error by this much.
+MIN_TRUE_GAIN = 0.05
 COLUMNS = (
     "effect_spec", "identified_spec", "diag_shrink", "err_nominal_mm", "err_identified_mm",
     "err_true_mm", "change", "recovered", "failures_nominal", "failures_identified",
@@ -113,7 +115,13 @@ def downstream(effect_spec: str, env_id: str = "simgap/Arm6Track-v0", episodes: 
     notes: list[str] = []
     for model, effs in (("nominal", None), ("identified", ident), ("true", (effect,))):
         try:
-            errors[model], failures[model] = _tracking(env_id, spec, effs, episodes, seed, solver)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", UserWarning)
+                errors[model], failures[model] = _tracking(env_id, spec, effs, episodes, seed,
+                                                           solver)
+            for msg in dict.fromkeys(str(w.message) for w in caught
+                                     if issubclass(w.category, UserWarning)):
+                notes.append(f"{model}: {msg}")
         except ValueError as err:  # an effect the MPC's model cannot carry yet
             errors[model], failures[model] = float("nan"), -1
             notes.append(f"{model}: {err}")
@@ -124,7 +132,8 @@ def downstream(effect_spec: str, env_id: str = "simgap/Arm6Track-v0", episodes: 
         "diag_shrink": float(diag.get("shrink", 0.0)),
         "err_nominal_mm": 1e3 * nom, "err_identified_mm": 1e3 * idf, "err_true_mm": 1e3 * tru,
         "change": 1.0 - idf / nom if nom > 0 else float("nan"),
-        "recovered": (nom - idf) / gain if abs(gain) > 1e-12 else float("nan"),
+        # (undefined where the true model itself tracks no better than the nominal one)
+        "recovered": (nom - idf) / gain if gain > MIN_TRUE_GAIN * nom else float("nan"),
         "failures_nominal": failures["nominal"], "failures_identified": failures["identified"],
         "failures_true": failures["true"], "note": "; ".join(notes),
         "cpu_s": time.process_time() - t0,
@@ -143,6 +152,10 @@ def _csv(rows: Sequence[dict[str, Any]]) -> str:
     return buf.getvalue()
 
 
+def _pct(x: float) -> str:
+    return "" if not np.isfinite(x) else f"{x:.1%}"
+
+
 def _markdown(rows: Sequence[dict[str, Any]], command: str, env_id: str, episodes: int,
               seed: int) -> str:
     lines = [
@@ -154,13 +167,20 @@ def _markdown(rows: Sequence[dict[str, Any]], command: str, env_id: str, episode
         "MPC preset `sqp` (Gauss-Newton SQP, at most 3 iterations per solve). The plant is "
         "the nominal arm6 plus the hidden effect. Each effect's recorded run (20 s at 500 Hz, "
         f"encoder noise {NOISE_Q:g} rad, {NOISE_QD:g} rad/s) is diagnosed blind; the "
-        "identified effect is put into the MPC's model (`simgap.mpc.identified`).",
+        "identified effect is put into the MPC's model (`simgap.mpc.identified`): payload "
+        "into its chain, friction as a smooth force, bias and delay on its measurements; a "
+        "joint elasticity or backlash by its stiff limit (rigid, the rotor as armature, the "
+        "transmission's deflection under the torque it passes removed from the encoder "
+        "reading), which leaves the spring's oscillation and the free flight across the play "
+        "out of the MPC's model.",
         "",
         "Error: the env's `mean_track_error` (mean gripper-to-reference distance over the "
         "5-s episode), averaged over episodes, mm. `change` = 1 - identified / nominal "
         "(positive: the identified model tracks better); `recovered` = (nominal - identified) "
         "/ (nominal - true): the share of what the true model gains that the identified one "
-        "gets. `failures`: MPC solves with no usable solution, summed over episodes.",
+        "gets (blank where the true model cuts the nominal error by less than "
+        f"{MIN_TRUE_GAIN:.0%}). `failures`: MPC solves with no usable solution, summed over "
+        "episodes.",
         "",
         "| hidden effect | identified | diag. shrink | nominal mm | identified mm | true mm "
         "| change | recovered | failures n/i/t |",
@@ -170,7 +190,7 @@ def _markdown(rows: Sequence[dict[str, Any]], command: str, env_id: str, episode
         lines.append(
             f"| `{r['effect_spec']}` | `{r['identified_spec']}` | {r['diag_shrink']:.1%} "
             f"| {r['err_nominal_mm']:.3f} | {r['err_identified_mm']:.3f} "
-            f"| {r['err_true_mm']:.3f} | {r['change']:+.1%} | {r['recovered']:.1%} "
+            f"| {r['err_true_mm']:.3f} | {r['change']:+.1%} | {_pct(r['recovered'])} "
             f"| {r['failures_nominal']}/{r['failures_identified']}/{r['failures_true']} |")
     notes = [f"- `{r['effect_spec']}`: {r['note']}" for r in rows if r["note"]]
     if notes:

@@ -89,8 +89,52 @@ def test_correction_collects_joint_effects(robot):
     assert np.allclose(corr.viscous, [0, 1, 0, 0, 0, 0])
     assert np.allclose(corr.bias, [0, 0, 0, 0.01, 0, 0])
     assert np.allclose(corr.delay, 0.01)
+    assert not corr.has_transmission
     with pytest.raises(ValueError, match="not supported yet"):
-        correction(robot, ("backlash:q2:width=0.01",))
+        correction(robot, ("wind:world:speed=5",))
+
+
+def test_correction_of_a_transmission_adds_its_rotor_and_deflection(robot):
+    """A spring and a play give compliance / half play and the rotor as armature on their joints."""
+    corr = correction(robot, ("joint_elasticity:q1:stiffness=5e4,damping=10,rotor=2.0",
+                              "backlash:q4:width=0.02,rotor=0.01"))
+    assert corr.has_transmission
+    assert np.allclose(corr.compliance, [2e-5, 0, 0, 0, 0, 0])
+    assert np.allclose(corr.half_play, [0, 0, 0, 0.01, 0, 0])
+    armature = np.array([j.armature for j in corr.robot.chain.joints])
+    assert np.allclose(armature - [j.armature for j in robot.chain.joints], [2, 0, 0, 0.01, 0, 0])
+    q = np.array([0.1, 0.3, 0.1, 0.4, 0.2, 0.1])
+    m_nom = np.asarray(robot.analytic().mass_matrix(q))
+    m_cor = np.asarray(corr.robot.analytic().mass_matrix(q))
+    assert np.allclose(m_cor - m_nom, np.diag([2, 0, 0, 0.01, 0, 0]), atol=1e-10)
+
+
+@pytest.mark.parametrize(("spec", "joint", "ratio"), [
+    ("joint_elasticity:q1:stiffness=50000,damping=100,rotor=10", 0, 0.2),
+    ("backlash:q2:width=0.02,rotor=0.01", 1, 0.5),
+])
+def test_link_position_estimate_follows_the_hidden_link(spec, joint, ratio):
+    """The motor reading minus the estimated deflection tracks the plant's link side better."""
+    env = gym.make("simgap/Arm6Track-v0", effects=(spec,))
+    base = env.unwrapped
+    k = np.arange(80)[:, None]
+    actions = (0.3 * np.sin(2 * np.pi * 0.5 * 0.02 * k + np.arange(6))).astype(np.float32)
+    stub = _Recorder(base.obs_slices, actions)
+    pol = CorrectedMPCPolicy(stub, correction(base.robot, (spec,)), base.robot.effort, base.dt)
+    link = base.model.joint(f"q{joint + 1}_link").qposadr[0]
+    obs, _ = env.reset(seed=0)
+    pol.reset()
+    s = base.obs_slices["q"]
+    raw, est = [], []
+    for _ in range(len(actions)):
+        action = pol.act(obs)
+        raw.append(obs[s][joint] - base.data.qpos[link])
+        est.append(stub.seen[-1][s][joint] - base.data.qpos[link])
+        obs = env.step(action)[0]
+    env.close()
+    rms = [float(np.sqrt(np.mean(np.square(x[5:])))) for x in (raw, est)]
+    assert rms[0] > 1e-3  # the transmission deflects visibly
+    assert rms[1] < ratio * rms[0]
 
 
 def test_effects_from_diagnosis_reads_the_result(robot):
@@ -189,3 +233,16 @@ def test_downstream_payload_identified_model_tracks_better():
     row = downstream("payload:ee:mass=5.0", episodes=1, seconds=10.0)
     assert row["identified_spec"].startswith("payload:ee")
     assert row["err_identified_mm"] < 0.5 * row["err_nominal_mm"]
+
+
+def test_transmission_resonance_is_the_motor_on_spring_frequency(robot):
+    """sqrt(k (1/rotor + 1/M_jj)) / 2 pi on the spring's joint, inf elsewhere."""
+    from simgap.mpc.identified import transmission_resonance_hz
+
+    corr = correction(robot, ("joint_elasticity:q2:stiffness=1e5,damping=200,rotor=5",))
+    lo, hi = robot.chain.limits()
+    m22 = float(np.asarray(robot.analytic().mass_matrix(0.5 * (lo + hi)))[1, 1])
+    res = transmission_resonance_hz(corr)
+    assert np.isclose(res[1], np.sqrt(1e5 * (1 / 5 + 1 / m22)) / (2 * np.pi))
+    assert np.all(np.isinf(np.delete(res, 1)))
+    assert np.all(np.isinf(transmission_resonance_hz(correction(robot, ("payload:ee:mass=1",)))))
