@@ -13,12 +13,14 @@
    replayed open loop on the held-out blocks (:mod:`rollout`). Score: held-out gap ratio
    times ``1 + PENALTY k`` (k fitted parameters). ``none`` when no candidate shrinks the
    held-out gap by :data:`MIN_SHRINK` and the residual by :data:`MIN_RESIDUAL_DROP` (or
-   significantly, :func:`drop_test`). ``all`` joints (delay, friction) only when at least two joints
+   significantly, :func:`drop_test`; a sensor bias also when its block-by-block estimates
+   agree, :func:`bias_consistency`). ``all`` joints (delay, friction) only when at least two joints
    carry the effect significantly on their own (a delay stays on ``all`` when the per-joint
    tests' choice replays more than :data:`DELAY_MOVE_TOLERANCE` times worse).
 3. How far: ``gap_before``/``gap_after``/``shrink`` on the held-out blocks (joint and,
    with ``ee``, end-effector prediction error), and the same for the best two-effect model
-   found by forward selection (:func:`_second_effect`) when a second effect is significant.
+   found by forward selection (:func:`_second_effect`) when a second effect is significant
+   (a motor-side second effect is fitted by simulation on top of the first).
 """
 
 from __future__ import annotations
@@ -63,6 +65,13 @@ MIN_RESIDUAL_DROP = 0.3
 #: ``MIN_RESIDUAL_DROP`` of the held-out residual with t >= ``PAIR_MIN_T`` and
 #: ``NAMED_MIN_EXCESS`` times the noise floor.
 NAMED_MIN_EXCESS = 5.0
+#: A sensor bias is also named (shrink above 2 %) when its estimate holds across the run: fitted
+#: on each of ``BIAS_BLOCKS`` consecutive blocks, the estimates' Student's t is at least
+#: ``BIAS_MIN_T``. A wrist encoder offset moves the dynamics by a gravity term far under the
+#: noise (a few % of the gap) that is yet the same in every block; the 14 clean arm6 runs of
+#: ``sim2real-check``: |t| < 8, its q5 offsets of 0.017-0.028 rad: |t| 100-270.
+BIAS_BLOCKS = 10
+BIAS_MIN_T = 30.0
 #: Second effect (forward selection): the ``PAIR_SHORTLIST`` best residual-domain fits on
 #: what the first leaves are refitted jointly with it; one is significant when it removes
 #: ``PAIR_MIN_DROP`` of the held-out residual left, with Student's t over the held-out
@@ -185,6 +194,31 @@ def drop_test(sig: Signals, before: np.ndarray, after: np.ndarray,
 
 def _significant(rel: float, t: float, excess: float) -> bool:
     return rel >= PAIR_MIN_DROP and t >= PAIR_MIN_T and excess >= PAIR_MIN_EXCESS
+
+
+def bias_consistency(sig: Signals, fit: Fit) -> float:
+    """Student's t of a sensor bias fitted block by block (:data:`BIAS_BLOCKS`), 0 for others.
+
+    Each block's estimate is the least-squares scale of the fit's linearised signature
+    (``yhat / bias``) on that block's residual (train and held-out rows, normalised by the
+    actuator scales).
+    """
+    if fit.candidate.effect != "sensor_bias" or fit.yhat is None:
+        return 0.0
+    b = float(fit.parameters.get("bias", 0.0))
+    if b == 0.0:
+        return 0.0
+    x, y = fit.yhat / b / sig.scale, sig.ef / sig.scale
+    rows = np.flatnonzero(sig.train | sig.test)
+    est = []
+    for block in np.array_split(rows, BIAS_BLOCKS):
+        xx, yy = x[block].ravel(), y[block].ravel()
+        den = float(xx @ xx)
+        if den <= 0.0:
+            return 0.0
+        est.append(float(xx @ yy) / den)
+    spread = float(np.std(est, ddof=1))
+    return float(np.mean(est) / (spread / np.sqrt(len(est)))) if spread > 0 else 0.0
 
 
 def _ee_significant(sig: Signals, fit: Fit, base: Fit | None = None,
@@ -420,8 +454,9 @@ def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
     own = (drop_test(sig, sig.ef, sig.ef - best.yhat, _own_columns(sig, best))
            if best.yhat is not None else (0.0, 0.0, 0.0))
     own_ok = own[0] >= MIN_RESIDUAL_DROP and own[1] >= PAIR_MIN_T and own[2] >= NAMED_MIN_EXCESS
+    bias_t = bias_consistency(sig, best)
     named = (shrink >= MIN_SHRINK or (best_res <= 1 - MIN_RESIDUAL_DROP and shrink > 0.02)
-             or ((best_ee[0] or own_ok) and shrink > 0.02)
+             or ((best_ee[0] or own_ok or abs(bias_t) >= BIAS_MIN_T) and shrink > 0.02)
              or (_tier((best, best_score, best_gap), rattler, free, gap_before) == 0
                  and rattler is not None and shrink > 0.02))
     out: dict[str, Any] = {
@@ -439,6 +474,11 @@ def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
         "where": where,
         "notes": list(best.notes) if named else [],
     }
+    if named and abs(bias_t) >= BIAS_MIN_T and shrink < MIN_SHRINK:
+        out["notes"].append(
+            f"the {best.candidate.location} offset moves the replay little ({shrink:.1%} of the "
+            f"gap) but holds across the run: fitted on {BIAS_BLOCKS} blocks apart, Student's "
+            f"t = {bias_t:.0f}")
     if delay_tests is not None:
         out["delay_location_tests"] = delay_tests
     if named and best.candidate.aliases:
@@ -455,7 +495,8 @@ def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
                             f"{src} do not depend on it; such a bias would go undetected")
     if named and two_effects:
         pair, search = _second_effect(sig, best, best_gap, fits, test_starts, horizon,
-                                      pcd_fits[1].fit if 1 in pcd_fits else None, rattler)
+                                      pcd_fits[1].fit if 1 in pcd_fits else None, rattler,
+                                      frozenset(free))
         out["two_effect_search"] = search
         if pair is not None:
             f1, f2, g2 = pair
@@ -506,7 +547,7 @@ def _pcd_table(sig: Signals, pcd_fits: dict[int, elastic.PcdFit], starts: np.nda
 
 def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[Fit, float]],
                    starts: np.ndarray, horizon: int, elastic_fit: Fit | None = None,
-                   rattler: str | None = None,
+                   rattler: str | None = None, free: frozenset[str] = frozenset(),
                    ) -> tuple[tuple[Fit, Fit, float] | None, list[dict[str, Any]]]:
     """Forward selection of a second effect on top of ``first``.
 
@@ -518,6 +559,11 @@ def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[
     a bias seen on ``ee``: :func:`_ee_significant`), and the pair is replayed: it must
     leave under ``PAIR_GAIN`` of ``first``'s held-out gap. ``elastic_fit`` (the crane's
     one-PCD model) is also tried. A rattling joint's own residual is left out of the tests.
+    After a residual-domain first effect, the joint it leaves loudest (over
+    ``MOTOR_SIDE_EXCESS`` noise floors; not one whose friction the first effect is) gets a
+    motor-side fit on top of it (joint elasticity; gear play too where its encoder moves
+    freely, ``free``), kept when the pair replays under ``SECOND_EFFECT_GAIN`` of
+    ``first``'s gap.
 
     Returns:
         ``((first refitted, second, pair gap) or None, the search log)``.
@@ -579,6 +625,27 @@ def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[
             if g < PAIR_GAIN * first_gap and (best is None or pen < best_pen):
                 best, best_pen = (f1, f2, g), pen
         log.append(entry)
+    names = sig.nominal.robot.joint_names
+    if not motor and not elastic.applicable(sig.nominal.robot):
+        left = (np.mean(target[sig.test] ** 2, axis=0)
+                / np.maximum(residual_noise_floor(sig), 1e-300))
+        loudest = names[int(np.argmax(left))]
+        # what a friction law leaves on its own joint is as likely its shape's error (a
+        # Stribeck dip, a smoother sign) as a transmission: the spring's damping would fit it
+        own_friction = (first.candidate.effect == "joint_friction"
+                        and first.candidate.location in (loudest, "all"))
+        if (float(np.max(left)) > MOTOR_SIDE_EXCESS and loudest != rattler
+                and not own_friction):
+            seconds = [fit_joint_elasticity(sig, loudest, first.hypothesis)]
+            if loudest in free:
+                seconds.append(fit_backlash(sig, loudest, first.hypothesis))
+            for f2 in seconds:  # their hypotheses replay the first effect too
+                g = _replay_gap(sig, f2.hypothesis, starts, horizon)
+                log.append({"effect": f2.candidate.effect, "location": loudest,
+                            "excess": float(np.max(left)), "gap_after": g})
+                pen = g * (1 + PENALTY * f2.n_params)
+                if g < SECOND_EFFECT_GAIN * first_gap and (best is None or pen < best_pen):
+                    best, best_pen = (first, f2, g), pen
     if elastic_fit is not None and first.candidate.effect != "link_elasticity":
         g = _replay_gap(sig, first.hypothesis.combine(elastic_fit.hypothesis), starts, horizon)
         log.append({"effect": "link_elasticity", "location": elastic_fit.candidate.location,

@@ -275,11 +275,11 @@ def fit_delay(sig: Signals, target: np.ndarray, location: str) -> Fit:
                yhat, Hypothesis(shift=shift, label=f"actuator_delay:{location}"), eff)
 
 
-def fit_backlash(sig: Signals, joint: str) -> Fit:
-    """Gear play on ``joint``: :func:`simgap.sim2real.motor_side.fit_backlash`."""
+def fit_backlash(sig: Signals, joint: str, base: Hypothesis | None = None) -> Fit:
+    """Gear play on ``joint``, on top of ``base``: :func:`.motor_side.fit_backlash`."""
     from simgap.sim2real import motor_side  # it imports Fit from here
 
-    return motor_side.fit_backlash(sig, joint)
+    return motor_side.fit_backlash(sig, joint, base)
 
 
 def fit_friction_all(sig: Signals, target: np.ndarray) -> Fit:

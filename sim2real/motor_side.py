@@ -48,6 +48,7 @@ from simgap.sim2real.rollout import (
     Hypothesis,
     gap,
     rollout_errors,
+    shifted_inputs,
     substeps,
     window_starts,
 )
@@ -106,30 +107,40 @@ def _sides(plant: Plant, joint: str) -> _Sides:
                   int(m.jnt_dofadr[link]))
 
 
+def _inputs(sig: Signals, base: Hypothesis | None) -> tuple[np.ndarray, np.ndarray]:
+    """The commands as ``base``'s delays shift them, and ``base``'s encoder offsets."""
+    u = shifted_inputs(sig.dataset.u, None if base is None else base.shift)
+    bias = np.zeros(sig.n) if base is None or base.bias is None else base.bias
+    return u, bias
+
+
 def observe(plant: Plant, sig: Signals, gain: float = OBSERVER_GAIN,
-            ) -> tuple[np.ndarray, np.ndarray]:
+            base: Hypothesis | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Observer state ``(qpos (T, nq), qvel (T, nv))`` of ``plant`` along the run.
 
     Every sample the controlled joints are moved ``gain`` of the way onto the measured
-    ``q, qd``, then the plant steps on the recorded ``u``; a diverged state restarts at the
-    measurements with the link sides on their motors.
+    ``q, qd`` (minus ``base``'s encoder offsets), then the plant steps on the recorded ``u``
+    (shifted by ``base``'s delays); a diverged state restarts at the measurements with the
+    link sides on their motors.
     """
     ds = sig.dataset
+    u, bias = _inputs(sig, base)
+    q_meas = ds.q - bias
     m, d = plant.model, plant.data
     qi, vi = plant.qpos_idx, plant.qvel_idx
     n_sub = substeps(m, sig.dt)
     qpos, qvel = np.zeros((ds.n_samples, m.nq)), np.zeros((ds.n_samples, m.nv))
     mujoco.mj_resetData(m, d)
-    plant.set_state(ds.q[0], ds.qd[0])
+    plant.set_state(q_meas[0], ds.qd[0])
     for i in range(ds.n_samples):
-        d.qpos[qi] += gain * (ds.q[i] - d.qpos[qi])
+        d.qpos[qi] += gain * (q_meas[i] - d.qpos[qi])
         d.qvel[vi] += gain * (ds.qd[i] - d.qvel[vi])
         qpos[i], qvel[i] = d.qpos, d.qvel
-        d.ctrl[:] = ds.u[i]
+        d.ctrl[:] = u[i]
         mujoco.mj_step(m, d, nstep=n_sub)
         if not (np.isfinite(d.qpos).all() and np.abs(d.qvel).max() < 1e4):
             mujoco.mj_resetData(m, d)
-            plant.set_state(ds.q[i], ds.qd[i])
+            plant.set_state(q_meas[i], ds.qd[i])
     return qpos, qvel
 
 
@@ -165,7 +176,7 @@ def _equilibrium(plant: Plant, s: _Sides, lo: float, hi: float, iters: int = 30)
 def link_states(sig: Signals, plant: Plant, joint: str, starts: np.ndarray, mode: str,
                 loaded: Sequence[tuple[float, float]],
                 observed: tuple[np.ndarray, np.ndarray] | None = None,
-                ) -> tuple[np.ndarray, np.ndarray]:
+                base: Hypothesis | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Hidden state ``(qpos, qvel)`` for :class:`Hypothesis`.
 
     ``observer``: the observer's, every row. ``preroll``: at ``starts`` the pre-rolled
@@ -182,12 +193,14 @@ def link_states(sig: Signals, plant: Plant, joint: str, starts: np.ndarray, mode
             equilibria tried.
         observed: :func:`observe`'s result for ``plant``, if already computed (observer
             and hybrid modes).
+        base: effects already in ``plant`` besides the split joint's; their delays and
+            encoder offsets apply to the commands and readings here too.
 
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     if mode == "observer" or mode == "hybrid":
-        observed = observe(plant, sig) if observed is None else observed
+        observed = observe(plant, sig, base=base) if observed is None else observed
         if mode == "observer":
             return observed
     s = _sides(plant, joint)
@@ -196,10 +209,11 @@ def link_states(sig: Signals, plant: Plant, joint: str, starts: np.ndarray, mode
     qi = plant.qpos_idx
     n_sub = substeps(m, sig.dt)
     pre = max(1, int(round(PREROLL / sig.dt)))
-    u = sig.dataset.u
+    u, bias = _inputs(sig, base)
+    qf = sig.qf - bias
     out_q, out_v = np.zeros((sig.qf.shape[0], m.nq)), np.zeros((sig.qf.shape[0], m.nv))
-    out_q[:, qi], out_v[:, plant.qvel_idx] = sig.qf, sig.qdf
-    out_q[:, s.lq], out_v[:, s.lv] = sig.qf[:, j], sig.qdf[:, j]  # elsewhere: on the motor
+    out_q[:, qi], out_v[:, plant.qvel_idx] = qf, sig.qdf
+    out_q[:, s.lq], out_v[:, s.lv] = qf[:, j], sig.qdf[:, j]  # elsewhere: on the motor
     if mode == "hybrid":
         out_q, out_v = observed[0].copy(), observed[1].copy()
     for st in starts:
@@ -207,7 +221,7 @@ def link_states(sig: Signals, plant: Plant, joint: str, starts: np.ndarray, mode
         best: tuple[float, float, float] | None = None
         for cand in ([None] if mode == "hybrid" else []) + list(loaded):
             mujoco.mj_resetData(m, d)
-            plant.set_state(sig.qf[s0], sig.qdf[s0])
+            plant.set_state(qf[s0], sig.qdf[s0])
             d.ctrl[:] = u[s0]
             if cand is None:  # hybrid: the observer's link state
                 d.qpos[s.lq], d.qvel[s.lv] = observed[0][s0, s.lq], observed[1][s0, s.lv]
@@ -218,13 +232,13 @@ def link_states(sig: Signals, plant: Plant, joint: str, starts: np.ndarray, mode
             for k in range(s0, int(st)):
                 d.ctrl[:] = u[k]
                 mujoco.mj_step(m, d, nstep=n_sub)
-                err += float(np.sum((d.qpos[qi] - sig.qf[k + 1]) ** 2))
+                err += float(np.sum((d.qpos[qi] - qf[k + 1]) ** 2))
             if not np.isfinite(err):
                 continue
             if cand is None:
                 state = (observed[0][st, s.lq], observed[1][st, s.lv])
             else:  # the pre-rolled offset from the motor, applied to the measured motor
-                state = (sig.qf[st, j] - (d.qpos[s.mq] - d.qpos[s.lq]),
+                state = (qf[st, j] - (d.qpos[s.mq] - d.qpos[s.lq]),
                          sig.qdf[st, j] - (d.qvel[s.mv] - d.qvel[s.lv]))
             if best is None or err < best[0]:
                 best = (err, *state)
@@ -250,14 +264,17 @@ class _Problem:
     """One motor-side candidate: parameters (log) -> hypothesis -> replay errors."""
 
     def __init__(self, sig: Signals, joint: str, build: Callable[[np.ndarray], Effect],
-                 loaded: Callable[[Effect], list[tuple[float, float]]]) -> None:
+                 loaded: Callable[[Effect], list[tuple[float, float]]],
+                 base: Hypothesis | None = None) -> None:
         self.sig, self.joint, self.build, self.loaded = sig, joint, build, loaded
+        #: a first effect this one is fitted on top of (its effects go into the plant first)
+        self.base = Hypothesis() if base is None else base
         self.horizon = int(round(HORIZON / sig.dt))
         self.starts = _fit_starts(sig, self.horizon)
         self.size = len(self.starts) * self.horizon * sig.n
         self._last: tuple[tuple[float, ...], Plant, tuple[np.ndarray, np.ndarray] | None] | None
         self._last = None
-        nominal = rollout_errors(sig, Hypothesis(), self.starts, self.horizon)
+        nominal = rollout_errors(sig, self.base, self.starts, self.horizon)
         #: Cauchy loss scale, rad or m: the nominal model's median error on the fit windows.
         self.scale = max(float(np.median(np.abs(nominal))), SCALE_FLOOR)
         #: log parameters of a known effect (set by :func:`true_problem`), else ``None``.
@@ -266,15 +283,20 @@ class _Problem:
     def hypothesis(self, x: np.ndarray, mode: str, starts: np.ndarray) -> Hypothesis:
         eff = self.build(np.exp(x))
         key = tuple(np.round(x, 12))
+        base = self.base
         if self._last is None or self._last[0] != key:  # the grid tries every mode at each x
-            self._last = (key, Plant(self.sig.nominal.robot, (eff,)), None)
+            self._last = (key, Plant(self.sig.nominal.robot, (*base.effects, eff)), None)
         _, plant, observed = self._last
         if observed is None and mode != "preroll":
-            observed = observe(plant, self.sig)
+            observed = observe(plant, self.sig, base=base)
             self._last = (key, plant, observed)
         hidden = link_states(self.sig, plant, self.joint, starts, mode, self.loaded(eff),
-                             observed)
-        return Hypothesis((eff,), label=f"{eff.name}:{self.joint}", hidden=hidden)
+                             observed, base)
+        hyp = Hypothesis((eff,), label=f"{eff.name}:{self.joint}", hidden=hidden)
+        if not base.effects and base.shift is None and base.bias is None:
+            return hyp
+        # base first: the replay compiles base's effects then this one, as ``plant`` did
+        return base.combine(hyp)
 
     def true_hypothesis(self, mode: str) -> Hypothesis:
         """The replay of :attr:`true_x` in ``mode``, for every window of the run."""
@@ -363,7 +385,7 @@ def _finish(problem: _Problem, cand: Candidate, names: Sequence[str], x: np.ndar
     se = np.asarray(info["se_log"], float)
     ident = {k: bool(np.isfinite(e) and e <= MAX_REL_SE) for k, e in zip(names, se, strict=True)}
     hyp = problem.hypothesis(x, mode, _all_starts(problem.sig, problem.horizon))
-    fit = Fit(cand, values, ident, len(names), None, hyp, hyp.effects[0])
+    fit = Fit(cand, values, ident, len(names), None, hyp, hyp.effects[-1])
     fit.notes.append(
         f"{cand.effect} on {cand.location}: the encoder reads the motor side; the link side "
         f"starts each replay window from a {mode} estimate (see sim2real/motor_side.py)"
@@ -382,7 +404,7 @@ def _check_joint(sig: Signals, joint: str) -> None:
                          f"{list(sig.nominal.robot.joint_names)}")
 
 
-def _backlash_problem(sig: Signals, joint: str) -> _Problem:
+def _backlash_problem(sig: Signals, joint: str, base: Hypothesis | None = None) -> _Problem:
     _check_joint(sig, joint)
 
     def build(p: np.ndarray) -> Effect:
@@ -392,12 +414,16 @@ def _backlash_problem(sig: Signals, joint: str) -> _Problem:
         half = 0.5 * eff.width
         return [(half, half + MAX_PENETRATION), (-half - MAX_PENETRATION, -half)]
 
-    return _Problem(sig, joint, build, loaded)
+    return _Problem(sig, joint, build, loaded, base)
 
 
-def fit_backlash(sig: Signals, joint: str) -> Fit:
-    """Gear play on ``joint``: ``width`` and ``rotor`` from open-loop replays (see module)."""
-    problem = _backlash_problem(sig, joint)
+def fit_backlash(sig: Signals, joint: str, base: Hypothesis | None = None) -> Fit:
+    """Gear play on ``joint``: ``width`` and ``rotor`` from open-loop replays (see module).
+
+    With ``base`` (a first effect's hypothesis), the play is fitted on top of it and the
+    fit's hypothesis replays both.
+    """
+    problem = _backlash_problem(sig, joint, base)
     grid = [np.log([w, ROTOR_GUESS]) for w in WIDTH_GRID]
     lower = np.log([WIDTH_GRID[0] / 2, 1e-4])
     upper = np.log([WIDTH_GRID[-1] * 2, 10.0])
@@ -411,7 +437,7 @@ def _link_inertia(sig: Signals, joint: str) -> float:
     return float(mm[j, j])
 
 
-def _elastic_problem(sig: Signals, joint: str) -> _Problem:
+def _elastic_problem(sig: Signals, joint: str, base: Hypothesis | None = None) -> _Problem:
     _check_joint(sig, joint)
     effort = float(sig.scale[sig.nominal.robot.joint_names.index(joint)])
 
@@ -423,20 +449,21 @@ def _elastic_problem(sig: Signals, joint: str) -> _Problem:
         span = MAX_PENETRATION + 2.0 * effort / eff.stiffness
         return [(-span, span)]
 
-    return _Problem(sig, joint, build, loaded)
+    return _Problem(sig, joint, build, loaded, base)
 
 
-def true_problem(sig: Signals, eff: Backlash | JointElasticity) -> _Problem:
+def true_problem(sig: Signals, eff: Backlash | JointElasticity,
+                 base: Hypothesis | None = None) -> _Problem:
     """The fit problem of ``eff``'s kind and joint, ``true_x`` set to its own parameters.
 
-    For a benchmark's yardstick (:mod:`simgap.sim2real.truth_replay`): the true effect,
-    replayed with the link-side estimates the fit would use.
+    For a benchmark's yardstick (:mod:`simgap.sim2real.truth_replay`): the true effect
+    (on top of ``base``'s), replayed with the link-side estimates the fit would use.
     """
     if isinstance(eff, Backlash):
-        problem = _backlash_problem(sig, eff.location)
+        problem = _backlash_problem(sig, eff.location, base)
         values = [eff.width, eff.rotor]
     elif isinstance(eff, JointElasticity):
-        problem = _elastic_problem(sig, eff.location)
+        problem = _elastic_problem(sig, eff.location, base)
         values = [eff.stiffness, eff.damping, eff.rotor]
     else:
         raise ValueError(f"not a motor-side effect: {eff.name!r}")
@@ -444,9 +471,13 @@ def true_problem(sig: Signals, eff: Backlash | JointElasticity) -> _Problem:
     return problem
 
 
-def fit_joint_elasticity(sig: Signals, joint: str) -> Fit:
-    """Transmission compliance on ``joint``: ``stiffness``, ``damping``, ``rotor`` (see module)."""
-    problem = _elastic_problem(sig, joint)
+def fit_joint_elasticity(sig: Signals, joint: str, base: Hypothesis | None = None) -> Fit:
+    """Transmission compliance on ``joint``: ``stiffness``, ``damping``, ``rotor`` (see module).
+
+    With ``base`` (a first effect's hypothesis), the spring is fitted on top of it and the
+    fit's hypothesis replays both.
+    """
+    problem = _elastic_problem(sig, joint, base)
     inertia = _link_inertia(sig, joint)
     grid = []
     for f in ELASTIC_FREQS:

@@ -78,6 +78,18 @@ def _add(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:
     return a + b
 
 
+def shifted_inputs(u: np.ndarray, shift: np.ndarray | None) -> np.ndarray:
+    """Commands ``u`` (T, n) with column ``j`` delayed by ``shift[j]`` samples (zeros before)."""
+    if shift is None or not np.any(shift):
+        return u
+    out = u.copy()
+    for j in np.flatnonzero(shift):
+        k = int(shift[j])
+        out[k:, j] = u[:-k, j]
+        out[:k, j] = 0.0
+    return out
+
+
 def window_starts(sig: Signals, mask: np.ndarray, horizon: int) -> np.ndarray:
     """Non-overlapping window starts whose ``horizon + 1`` rows all lie in ``mask``."""
     ok = np.r_[mask, False]
@@ -110,13 +122,7 @@ def rollout_errors(sig: Signals, hyp: Hypothesis, starts: np.ndarray,
     plant = Plant(robot, hyp.effects)
     n = sig.n
     n_sub = substeps(plant.model, sig.dt)
-    u_all = sig.dataset.u
-    if hyp.shift is not None and np.any(hyp.shift):
-        u_all = u_all.copy()
-        for j in np.flatnonzero(hyp.shift):
-            k = int(hyp.shift[j])
-            u_all[k:, j] = sig.dataset.u[:-k, j]
-            u_all[:k, j] = 0.0
+    u_all = shifted_inputs(sig.dataset.u, hyp.shift)
     bias = np.zeros(n) if hyp.bias is None else hyp.bias
     qf, qdf = sig.qf, sig.qdf
     ee = sig.eef if with_ee and sig.has_ee else None

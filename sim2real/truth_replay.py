@@ -61,8 +61,8 @@ def _hypotheses(sig: Signals, effects: Sequence[Effect]) -> list[Hypothesis] | N
         return [base]
     if len(motor) > 1:
         return None
-    problem = motor_side.true_problem(sig, motor[0])
-    return [base.combine(problem.true_hypothesis(mode)) for mode in motor_side.MODES]
+    problem = motor_side.true_problem(sig, motor[0], base)
+    return [problem.true_hypothesis(mode) for mode in motor_side.MODES]
 
 
 def truth_shrink(ds: Dataset, effects: Sequence[Effect]) -> float | None:

@@ -94,3 +94,22 @@ def test_stiff_spring_on_the_slide_is_found_where_the_gap_lies(arm6) -> None:
     assert out["where"]["joints"]["q3"]["share"] > 0.85
     assert (out["effect"], out["location"]) == ("joint_elasticity", "q3")
     assert out["shrink"] > 0.3
+
+
+def test_wrist_offset_under_the_noise_is_named_by_its_consistency(arm6) -> None:
+    """A q5 encoder offset (a few % of the gap, the ee on q5's axis) holds block after block."""
+    from simgap.sim2real.candidates import Candidate
+    from simgap.sim2real.diagnose import BIAS_MIN_T, bias_consistency
+    from simgap.sim2real.dynamics import NominalModel
+    from simgap.sim2real.fit import fit_candidate
+    from simgap.sim2real.signals import prepare
+
+    ds = record(arm6, ("sensor_bias:q5:bias=0.025",), seconds=SECONDS, seed=5, **NOISE)
+    out = diagnose(ds, two_effects=False)
+    assert (out["effect"], out["location"]) == ("sensor_bias", "q5")
+    assert out["parameters"]["bias"] == pytest.approx(0.025, rel=0.15)
+    assert out["shrink"] < 0.15  # named by the block test, not by the replay
+    assert any("Student's t" in n for n in out["notes"])
+    clean = prepare(record(arm6, (), seconds=SECONDS, seed=5, **NOISE), NominalModel(arm6))
+    t_clean = bias_consistency(clean, fit_candidate(clean, Candidate("sensor_bias", "q5")))
+    assert abs(t_clean) < BIAS_MIN_T / 3

@@ -116,3 +116,16 @@ def test_spring_is_not_padded_with_an_encoder_offset(arm6) -> None:
     out = diagnose(ds)
     assert (out["effect"], out["location"]) == ("joint_elasticity", "q4")
     assert "two_effect" not in out
+
+
+def test_spring_after_a_payload_is_the_second_effect(arm6) -> None:
+    """A payload then a q2 spring: the spring is fitted by simulation on top of the payload."""
+    ds = record(arm6, ("payload:ee:mass=4.7",
+                       "joint_elasticity:q2:stiffness=285100,damping=370.9,rotor=8.838"),
+                seconds=SECONDS, seed=5, **NOISE)
+    out = diagnose(ds)
+    first, second = out["two_effect"]["effects"]
+    # (8 s of data place the payload on link5, next to ee; the 20-s benchmark run gets ee)
+    assert first["effect"] == "payload" and first["location"] in ("ee", "link5")
+    assert (second["effect"], second["location"]) == ("joint_elasticity", "q2")
+    assert out["two_effect"]["gap_after"] < 0.75 * out["gap_after"]
