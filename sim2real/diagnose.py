@@ -30,6 +30,7 @@ import time
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from simgap.models import load_robot
 from simgap.models.robot import Robot
@@ -48,7 +49,7 @@ from simgap.sim2real.fit import (
     rattling,
 )
 from simgap.sim2real.motor_side import fit_joint_elasticity
-from simgap.sim2real.rollout import HORIZON, Hypothesis, metric_gap, window_starts
+from simgap.sim2real.rollout import HORIZON, Hypothesis, metric_gap, quiet_mujoco, window_starts
 from simgap.sim2real.signals import Signals, ee_explained, prepare, residual_noise_floor
 from simgap.sim2real.where import localise
 
@@ -311,6 +312,10 @@ def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
              ) -> dict[str, Any]:
     """The CONTRACTS section 6 JSON object for ``ds``.
 
+    Runs with BLAS on one thread (restored after): its matrices are a few joints wide, where
+    a threaded BLAS only spins (``sim2real-independent`` case 13 on 2 cores: 10.4 s CPU for
+    7.8 s wall threaded, 6.7-7.2 s for both on one thread), and ``cpu_seconds`` is one core's.
+
     Args:
         ds: the run.
         robot: its nominal model (default :func:`nominal_robot` of ``ds.robot``).
@@ -320,6 +325,13 @@ def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
         ValueError: for an unknown robot, a joint mismatch or too short a run.
 
     """
+    # (MuJoCo's instability warnings are swallowed: a diverging replay of a wrong hypothesis
+    # is an expected outcome, which the fits score as such)
+    with threadpool_limits(limits=1, user_api="blas"), quiet_mujoco():
+        return _diagnose(ds, robot, two_effects)
+
+
+def _diagnose(ds: Dataset, robot: Robot | None, two_effects: bool) -> dict[str, Any]:
     t0 = time.process_time()
     robot = robot or nominal_robot(ds.robot)
     nominal = NominalModel(robot)

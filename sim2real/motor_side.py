@@ -20,12 +20,18 @@ window's link side starts from an estimate:
 The parameters (log scale) minimise a Cauchy-robust cost (a burst of rattle that no model
 replays weighs little) of the open-loop position errors of :data:`FIT_WINDOWS` training
 windows of :data:`~simgap.sim2real.rollout.HORIZON` s (the first :data:`SETTLE` s skipped):
-the best point of a grid, in each mode, then a bounded line search on the first parameter
-(width, stiffness) and ``scipy.optimize.least_squares`` on all. The mode kept is the one
-whose training windows' mean squared error (the diagnosis' gap) is least, leaving out the
-:data:`TRIM` of the windows that even the best mode predicts worst. A parameter is flagged
-non-identifiable when its linearised standard error (windows counted as the independent
-observations) exceeds :data:`MAX_REL_SE` (relative).
+the best point of a grid and a bounded line search on the first parameter (width,
+stiffness) from it, in each mode, then ``scipy.optimize.least_squares`` on all in the mode
+kept: the one whose training windows' mean squared error (the diagnosis' gap) is least after
+its line searches, leaving out the :data:`TRIM` of the windows that even the best mode
+predicts worst (an observer-started replay of a wrist's play can have a minimum in the width
+far sharper than the grid: 0.96e-4 rad at the true width, 5.2e-4 at the nearest grid point in
+sim2real-check case 67). Backlash starts from the rotor guess :data:`ROTOR_GUESS`; on a heavy
+joint whose play that leaves poorly replayed (:data:`HEAVY_RETRY`) it is solved again from a
+grid over that and :data:`ROTOR_FRACTION` of the joint's inertia, with a line search on the
+rotor too, and the better replay of the fit windows is kept.
+A parameter is flagged non-identifiable when its linearised standard error (windows counted
+as the independent observations) exceeds :data:`MAX_REL_SE` (relative).
 """
 
 from __future__ import annotations
@@ -63,6 +69,18 @@ FIT_WINDOWS = 40
 #: Backlash widths of the starting grid, rad or m; the rotor guess, kg m^2 or kg.
 WIDTH_GRID = tuple(np.geomspace(5e-4, 0.1, 11))
 ROTOR_GUESS = 0.01
+#: A second rotor guess, as a fraction of the joint's nominal inertia, where that is over
+#: :data:`ROTOR_SPREAD` times :data:`ROTOR_GUESS` away (a geared motor's reflected inertia is
+#: a few % of a heavy joint's: the least-squares refinement does not walk there from 0.01;
+#: sim2real-independent cases 16 and 54, rotors of 3.3 and 5.6 kg m^2 on arm6 q1 and q3, were
+#: fitted at 0.01 and not named); the rotor's upper bound is the larger of 10 and the joint's
+#: inertia.
+ROTOR_FRACTION = 0.03
+ROTOR_SPREAD = 3.0
+#: The heavy-rotor start is tried only when the light one leaves over this share of the
+#: nominal model's mean squared error on the fit windows (a play it fits, as in every
+#: sim2real-check case, costs nothing more).
+HEAVY_RETRY = 0.5
 #: Joint elasticity grid: natural frequencies of the link on the spring (Hz), damping ratio
 #: and rotor as a fraction of the link's inertia.
 ELASTIC_FREQS = tuple(np.geomspace(2.0, 80.0, 9))
@@ -130,15 +148,26 @@ def observe(plant: Plant, sig: Signals, gain: float = OBSERVER_GAIN,
     qi, vi = plant.qpos_idx, plant.qvel_idx
     n_sub = substeps(m, sig.dt)
     qpos, qvel = np.zeros((ds.n_samples, m.nq)), np.zeros((ds.n_samples, m.nv))
+    # The pull onto the measurements as one dense update of the whole state (gain 0 off the
+    # controlled joints: the same arithmetic on them, an exact no-op elsewhere), on views
+    # held across the loop: the loop runs once per sample, its overhead was most of a fit.
+    target_q, target_v = np.zeros_like(qpos), np.zeros_like(qvel)
+    target_q[:, qi], target_v[:, vi] = q_meas, ds.qd
+    gain_q, gain_v = np.zeros(m.nq), np.zeros(m.nv)
+    gain_q[qi], gain_v[vi] = gain, gain
     mujoco.mj_resetData(m, d)
     plant.set_state(q_meas[0], ds.qd[0])
+    pos, vel, ctrl = d.qpos, d.qvel, d.ctrl
     for i in range(ds.n_samples):
-        d.qpos[qi] += gain * (q_meas[i] - d.qpos[qi])
-        d.qvel[vi] += gain * (ds.qd[i] - d.qvel[vi])
-        qpos[i], qvel[i] = d.qpos, d.qvel
-        d.ctrl[:] = u[i]
+        pos += gain_q * (target_q[i] - pos)
+        vel += gain_v * (target_v[i] - vel)
+        qpos[i], qvel[i] = pos, vel
+        ctrl[:] = u[i]
         mujoco.mj_step(m, d, nstep=n_sub)
-        if not (np.isfinite(d.qpos).all() and np.abs(d.qvel).max() < 1e4):
+        # |qvel| < 1e4 holds when the squared norm is under 1e8 (one reduction, NaN fails it);
+        # MuJoCo's own checks leave no NaN in qpos from a finite qvel
+        if not vel.dot(vel) < 1e8 and not (np.isfinite(pos).all()
+                                           and np.abs(vel).max() < 1e4):
             mujoco.mj_resetData(m, d)
             plant.set_state(q_meas[i], ds.qd[i])
     return qpos, qvel
@@ -277,6 +306,8 @@ class _Problem:
         nominal = rollout_errors(sig, self.base, self.starts, self.horizon)
         #: Cauchy loss scale, rad or m: the nominal model's median error on the fit windows.
         self.scale = max(float(np.median(np.abs(nominal))), SCALE_FLOOR)
+        #: the nominal (or base) model's mean squared error on the fit windows
+        self.nominal_mse = float(np.mean(nominal ** 2))
         #: log parameters of a known effect (set by :func:`true_problem`), else ``None``.
         self.true_x: np.ndarray | None = None
 
@@ -322,8 +353,13 @@ def _robust_cost(r: np.ndarray, scale: float) -> float:
 
 
 def _solve(problem: _Problem, grid: Sequence[np.ndarray], lower: np.ndarray,
-           upper: np.ndarray) -> tuple[np.ndarray, str, dict[str, object]]:
-    """Best grid point and mode, refined by ``least_squares``; returns x, mode, diagnostics."""
+           upper: np.ndarray, second: int | None = None,
+           ) -> tuple[np.ndarray, str, dict[str, object]]:
+    """Best grid point and mode, refined by ``least_squares``; returns x, mode, diagnostics.
+
+    ``second``: a parameter the grid spans too, line-searched (over the grid's span of it)
+    after the first in every mode.
+    """
     scale = problem.scale
     # per mode: the grid point of least robust cost, and its plain sum of squares there
     per_window = problem.horizon * problem.sig.n
@@ -335,6 +371,37 @@ def _solve(problem: _Problem, grid: Sequence[np.ndarray], lower: np.ndarray,
             if mode not in per_mode or cost < per_mode[mode][0]:
                 per_mode[mode] = (cost, np.mean(r.reshape(-1, per_window) ** 2, axis=1),
                                   np.asarray(x, float))
+    # The first parameter (width, stiffness) is refined between its grid neighbours in every
+    # mode, derivative-free (the cost is not smooth enough in it for finite differences from
+    # a grid point; an observer-started replay can have a minimum sharper than the grid).
+    firsts = np.unique(np.round([g[0] for g in grid], 9))
+    step = float(np.min(np.diff(firsts))) if firsts.size > 1 else 0.5
+    searches = [(0, step, 0.0)]
+    if second is not None:
+        seconds = [g[second] for g in grid]
+        searches.append((second, 0.0, 0.5 * (max(seconds) - min(seconds)) + 0.5))
+    for md in MODES:
+        for k, width, span in searches:
+            cost0, _, xg = per_mode[md]
+            x0 = np.clip(xg, lower + 1e-9, upper - 1e-9)
+
+            def along(v: float, x0: np.ndarray = x0, md: str = md, k: int = k) -> float:
+                x = x0.copy()
+                x[k] = v
+                return _robust_cost(problem.residual(x, md), scale)
+
+            # the first between its grid neighbours; the second over the grid's span of it
+            lo, hi = (x0[k] - width, x0[k] + width) if width else (
+                min(g[k] for g in grid) - span / 2, max(g[k] for g in grid) + span / 2)
+            line = scipy.optimize.minimize_scalar(
+                along, bounds=(max(lo, lower[k]), min(hi, upper[k])),
+                method="bounded", options={"xatol": LINE_XATOL, "maxiter": LINE_ITER})
+            if line.fun < cost0:
+                x1 = x0.copy()
+                x1[k] = float(line.x)
+                r = problem.residual(x1, md)
+                per_mode[md] = (float(line.fun), np.mean(r.reshape(-1, per_window) ** 2, axis=1),
+                                x1)
     # The mode is the one the diagnosis' plain RMS gap favours, on the windows that some
     # mode predicts (a burst of rattle that none follows is left out); the parameters are
     # the robust cost's.
@@ -343,27 +410,12 @@ def _solve(problem: _Problem, grid: Sequence[np.ndarray], lower: np.ndarray,
     mode = min(MODES, key=lambda md: float(np.mean(per_mode[md][1][keep])))
     best = (per_mode[mode][0], per_mode[mode][2], mode)
     x0 = np.clip(best[1], lower + 1e-9, upper - 1e-9)
-    # the first parameter (width, stiffness) between its grid neighbours, derivative-free:
-    # the cost is not smooth enough in it for finite differences from a grid point
-    firsts = np.unique(np.round([g[0] for g in grid], 9))
-    step = float(np.min(np.diff(firsts))) if firsts.size > 1 else 0.5
-
-    def along(v: float) -> float:
-        x = x0.copy()
-        x[0] = v
-        return _robust_cost(problem.residual(x, mode), scale)
-
-    line = scipy.optimize.minimize_scalar(
-        along, bounds=(max(x0[0] - step, lower[0]), min(x0[0] + step, upper[0])),
-        method="bounded", options={"xatol": LINE_XATOL, "maxiter": LINE_ITER})
-    if line.fun < best[0]:
-        x0 = x0.copy()
-        x0[0] = float(line.x)
-        best = (float(line.fun), x0, mode)
     sol = scipy.optimize.least_squares(problem.residual, x0, args=(mode,), method="trf",
                                        bounds=(lower, upper), diff_step=0.03, x_scale=1.0,
                                        max_nfev=MAX_NFEV, loss="cauchy", f_scale=scale)
-    x = sol.x if _robust_cost(sol.fun, scale) < best[0] else x0
+    refined = _robust_cost(sol.fun, scale) < best[0]
+    x = sol.x if refined else x0
+    mse = float(np.mean(sol.fun ** 2)) if refined else float(np.mean(per_mode[mode][1]))
     dof = max(sol.fun.size - x.size, 1)
     s2 = 2.0 * float(sol.cost) / dof  # robust cost: sol.jac is its Gauss-Newton Jacobian
     jtj = sol.jac.T @ sol.jac
@@ -376,7 +428,7 @@ def _solve(problem: _Problem, grid: Sequence[np.ndarray], lower: np.ndarray,
     except np.linalg.LinAlgError:
         se = np.full(x.size, np.inf)
     return x, mode, {"se_log": se, "nfev": int(sol.nfev), "grid_cost": best[0],
-                     "cost": float(2 * sol.cost)}
+                     "cost": float(2 * sol.cost), "mse": mse}
 
 
 def _finish(problem: _Problem, cand: Candidate, names: Sequence[str], x: np.ndarray,
@@ -424,10 +476,18 @@ def fit_backlash(sig: Signals, joint: str, base: Hypothesis | None = None) -> Fi
     fit's hypothesis replays both.
     """
     problem = _backlash_problem(sig, joint, base)
-    grid = [np.log([w, ROTOR_GUESS]) for w in WIDTH_GRID]
+    inertia = _link_inertia(sig, joint)
     lower = np.log([WIDTH_GRID[0] / 2, 1e-4])
-    upper = np.log([WIDTH_GRID[-1] * 2, 10.0])
-    x, mode, info = _solve(problem, grid, lower, upper)
+    upper = np.log([WIDTH_GRID[-1] * 2, max(10.0, inertia)])
+    x, mode, info = _solve(problem, [np.log([w, ROTOR_GUESS]) for w in WIDTH_GRID], lower, upper)
+    heavy = ROTOR_FRACTION * inertia
+    if heavy > ROTOR_SPREAD * ROTOR_GUESS and info["mse"] > HEAVY_RETRY * problem.nominal_mse:
+        # the light rotor replays the fit windows poorly: start again from a heavy one, with a
+        # line search on the rotor, and keep whichever replays them better
+        grid = [np.log([w, r]) for r in (ROTOR_GUESS, heavy) for w in WIDTH_GRID]
+        x2, mode2, info2 = _solve(problem, grid, lower, upper, second=1)
+        if info2["mse"] < info["mse"]:
+            x, mode, info = x2, mode2, info2
     return _finish(problem, Candidate("backlash", joint), ("width", "rotor"), x, mode, info)
 
 

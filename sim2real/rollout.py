@@ -8,6 +8,8 @@ compared with the low-passed measurements. No feedback: the recorded ``u`` is th
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import mujoco
@@ -137,6 +139,17 @@ def rollout_errors(sig: Signals, hyp: Hypothesis, starts: np.ndarray,
     finally:
         mujoco.set_mju_user_warning(previous)
     return out
+
+
+@contextlib.contextmanager
+def quiet_mujoco() -> Iterator[None]:
+    """Swallow MuJoCo's warnings inside the block (restoring the previous handler after)."""
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(_quiet)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 def _quiet(msg: str) -> None:

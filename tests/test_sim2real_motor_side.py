@@ -1,5 +1,7 @@
 """Backlash and joint elasticity fitted from recorded arm6 runs (the link side unmeasured)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -7,6 +9,7 @@ from simgap.models import load_robot
 from simgap.models.effects import Backlash, JointElasticity
 from simgap.sim2real import motor_side
 from simgap.sim2real.dynamics import NominalModel
+from simgap.sim2real.independent import draw_case, generate, nominal
 from simgap.sim2real.recorder import record
 from simgap.sim2real.rollout import HORIZON, Hypothesis, gap, rollout_errors, window_starts
 from simgap.sim2real.signals import prepare
@@ -69,3 +72,27 @@ def test_unknown_joint_is_one_clear_error(arm6):
         motor_side.fit_backlash(sig, "q9")
     with pytest.raises(ValueError, match="mode must be one of"):
         motor_side.link_states(sig, None, "q2", np.array([100]), "magic", [])
+
+
+def test_wrist_play_keeps_the_mode_that_replays_it(arm6):
+    """q5 play: its observer-started replay has a minimum sharper than the width grid; the mode
+    is chosen after each mode's own line search, so the fit replays the run."""
+    effect = Backlash(location="q5", width=0.01)
+    # sim2real-check case 67's recording, cut to 8 s
+    sig = _signals(arm6, effect, seed=1025566145)
+    fit = motor_side.fit_backlash(sig, "q5")
+    assert fit.parameters["width"] == pytest.approx(0.01, rel=0.15)
+    assert _shrink(sig, fit) > 0.5
+
+
+
+def test_heavy_rotor_play_is_fitted_from_a_heavy_start():
+    """Play behind a 5.6 kg m^2 rotor on q3 (an independently generated closed-loop run,
+    sim2real-independent case 54 cut to 8 s at 500 Hz): from the 0.01 guess alone the fit
+    stays there (width 24 % off); the heavy start it then tries finds width and rotor."""
+    case = dataclasses.replace(draw_case(54, 0, 20.0), seconds=8.0, rate=500.0)
+    sig = prepare(generate(case), NominalModel(nominal(case.robot)))
+    fit = motor_side.fit_backlash(sig, "q3")
+    assert fit.parameters["width"] == pytest.approx(case.params["width"], rel=0.15)
+    assert fit.parameters["rotor"] == pytest.approx(case.hidden["rotor"], rel=0.15)
+    assert fit.identifiable == {"width": True, "rotor": True}
