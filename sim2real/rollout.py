@@ -131,13 +131,9 @@ def rollout_errors(sig: Signals, hyp: Hypothesis, starts: np.ndarray,
     out = np.zeros((len(starts), horizon, n + (3 if ee is not None else 0)))
     qidx = plant.qpos_idx
     rng = np.random.default_rng(0)
-    previous = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(_quiet)
-    try:
+    with quiet_mujoco():
         _replay(plant, starts, horizon, u_all, bias, qf, qdf, qidx, n_sub, rng, out, hyp.hidden,
                 ee)
-    finally:
-        mujoco.set_mju_user_warning(previous)
     return out
 
 
