@@ -308,6 +308,7 @@ class _Problem:
         self.scale = max(float(np.median(np.abs(nominal))), SCALE_FLOOR)
         #: the nominal (or base) model's mean squared error on the fit windows
         self.nominal_mse = float(np.mean(nominal ** 2))
+        self._grid_memo: dict[tuple[tuple[float, ...], str], np.ndarray] = {}
         #: log parameters of a known effect (set by :func:`true_problem`), else ``None``.
         self.true_x: np.ndarray | None = None
 
@@ -334,6 +335,17 @@ class _Problem:
         if self.true_x is None:
             raise ValueError("no true parameters: build the problem with true_problem()")
         return self.hypothesis(self.true_x, mode, _all_starts(self.sig, self.horizon))
+
+    def grid_residual(self, x: np.ndarray, mode: str) -> np.ndarray:
+        """:meth:`residual`, remembered per grid point and mode.
+
+        A second solve on a grid that holds the first's points (the heavy-rotor retry of
+        :func:`fit_backlash`) replays only the new ones.
+        """
+        key = (tuple(np.round(x, 12)), mode)
+        if key not in self._grid_memo:
+            self._grid_memo[key] = self.residual(x, mode)
+        return self._grid_memo[key]
 
     def residual(self, x: np.ndarray, mode: str) -> np.ndarray:
         try:
@@ -366,7 +378,7 @@ def _solve(problem: _Problem, grid: Sequence[np.ndarray], lower: np.ndarray,
     per_mode: dict[str, tuple[float, np.ndarray, np.ndarray]] = {}
     for x in grid:
         for mode in MODES:
-            r = problem.residual(x, mode)
+            r = problem.grid_residual(x, mode)
             cost = _robust_cost(r, scale)
             if mode not in per_mode or cost < per_mode[mode][0]:
                 per_mode[mode] = (cost, np.mean(r.reshape(-1, per_window) ** 2, axis=1),
@@ -376,12 +388,16 @@ def _solve(problem: _Problem, grid: Sequence[np.ndarray], lower: np.ndarray,
     # a grid point; an observer-started replay can have a minimum sharper than the grid).
     firsts = np.unique(np.round([g[0] for g in grid], 9))
     step = float(np.min(np.diff(firsts))) if firsts.size > 1 else 0.5
-    searches = [(0, step, 0.0)]
+    # (parameter, its bounds from the mode's start point): the first between its grid
+    # neighbours, the second over the grid's span of it, padded
+    searches: list[tuple[int, Callable[[np.ndarray], tuple[float, float]]]] = [
+        (0, lambda x0: (x0[0] - step, x0[0] + step))]
     if second is not None:
-        seconds = [g[second] for g in grid]
-        searches.append((second, 0.0, 0.5 * (max(seconds) - min(seconds)) + 0.5))
+        values = [float(g[second]) for g in grid]
+        pad = 0.25 * (max(values) - min(values)) + 0.25
+        searches.append((second, lambda x0: (min(values) - pad, max(values) + pad)))
     for md in MODES:
-        for k, width, span in searches:
+        for k, bounds in searches:
             cost0, _, xg = per_mode[md]
             x0 = np.clip(xg, lower + 1e-9, upper - 1e-9)
 
@@ -390,9 +406,7 @@ def _solve(problem: _Problem, grid: Sequence[np.ndarray], lower: np.ndarray,
                 x[k] = v
                 return _robust_cost(problem.residual(x, md), scale)
 
-            # the first between its grid neighbours; the second over the grid's span of it
-            lo, hi = (x0[k] - width, x0[k] + width) if width else (
-                min(g[k] for g in grid) - span / 2, max(g[k] for g in grid) + span / 2)
+            lo, hi = bounds(x0)
             line = scipy.optimize.minimize_scalar(
                 along, bounds=(max(lo, lower[k]), min(hi, upper[k])),
                 method="bounded", options={"xatol": LINE_XATOL, "maxiter": LINE_ITER})
