@@ -47,6 +47,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     independent_check.add_parser(subparsers)
 
+    from simgap.sim2real import bench
+
+    bench.add_parser(subparsers)
+
     r = subparsers.add_parser("sim2real-real",
                               help="diagnose the real-robot recordings (Panda, KR300, TX40)")
     r.add_argument("robot", choices=REAL_ROBOTS + ("all",))

@@ -30,6 +30,9 @@ sim2real-check case 67). Backlash starts from the rotor guess :data:`ROTOR_GUESS
 joint whose play that leaves poorly replayed (:data:`HEAVY_RETRY`) it is solved again from a
 grid over that and :data:`ROTOR_FRACTION` of the joint's inertia, with a line search on the
 rotor too, and the better replay of the fit windows is kept.
+A spring's rotor is held where its motor mode stays below :data:`MOTOR_MODE_NYQUIST` of the
+encoder's Nyquist frequency. Off the grid a spring's observer is warm-started
+(:data:`OBSERVER_LEAD`); every replayed point is remembered, none is replayed twice.
 A parameter is flagged non-identifiable when its linearised standard error (windows counted
 as the independent observations) exceeds :data:`MAX_REL_SE` (relative).
 """
@@ -64,6 +67,16 @@ from simgap.sim2real.signals import Signals
 OBSERVER_GAIN = 0.3
 #: Open-loop replay before each window that picks the link's start state, s.
 PREROLL = 0.05
+#: Joint elasticity, off the grid (the line searches and the least-squares refinement): the
+#: observer runs only this long (s, plus :data:`PREROLL`) before each fit window, started from
+#: the nearest whole-run observer's state. The spring's damping and the pull on the motor
+#: make the link's error decay (sim2real-check case 156's q3 spring: the fit windows' robust
+#: cost within 2 % of the whole-run observer's, one and a half grid steps off). The saving is
+#: small: ``simgap sim2real-bench`` (results/perf/sim2real_fit.md) measured a spring fit's CPU
+#: at 0.82-1.08 of the whole-run observers' (``fit_joint_elasticity(warm_start=False)``).
+#: Not for gear play: a link floating in its play keeps the start's error until it hits a
+#: stop (the same case's q3 play: a cost that hardly moved with the width).
+OBSERVER_LEAD = 0.2
 #: Training windows the fits replay.
 FIT_WINDOWS = 40
 #: Backlash widths of the starting grid, rad or m; the rotor guess, kg m^2 or kg.
@@ -91,6 +104,13 @@ ELASTIC_ROTOR_FRACTIONS = (0.02, 0.15)
 LINE_XATOL = 0.01
 LINE_ITER = 10
 MAX_NFEV = 6
+#: A fitted spring's motor mode (the rotor against the held link, ``sqrt(stiffness /
+#: rotor)``) is kept below this fraction of the Nyquist frequency (the rotor raised to hold
+#: it there). A mode the encoder cannot resolve fits the sample-to-sample jitter of a motor
+#: rattling in gear play: sim2real-check cases 24, 90, 131 and 150 (500 Hz, q1 and q3 play)
+#: were named springs with the mode at 246-253 Hz (90 and 131 are now named gear play);
+#: every true spring of both benchmarks sits below 71 Hz.
+MOTOR_MODE_NYQUIST = 0.8
 #: A parameter whose relative standard error exceeds this is flagged non-identifiable.
 MAX_REL_SE = 0.15
 #: Largest contact penetration / spring deflection the equilibrium search tries, in units of
@@ -133,13 +153,20 @@ def _inputs(sig: Signals, base: Hypothesis | None) -> tuple[np.ndarray, np.ndarr
 
 
 def observe(plant: Plant, sig: Signals, gain: float = OBSERVER_GAIN,
-            base: Hypothesis | None = None) -> tuple[np.ndarray, np.ndarray]:
+            base: Hypothesis | None = None,
+            warm: tuple[tuple[np.ndarray, np.ndarray], np.ndarray] | None = None,
+            ) -> tuple[np.ndarray, np.ndarray]:
     """Observer state ``(qpos (T, nq), qvel (T, nv))`` of ``plant`` along the run.
 
     Every sample the controlled joints are moved ``gain`` of the way onto the measured
     ``q, qd`` (minus ``base``'s encoder offsets), then the plant steps on the recorded ``u``
     (shifted by ``base``'s delays); a diverged state restarts at the measurements with the
     link sides on their motors.
+
+    ``warm``: ``(reference, rows)``, the observer of a neighbouring hypothesis (same state
+    layout) and the rows whose state is wanted. The observer then runs only over the
+    :data:`OBSERVER_LEAD` s (plus :data:`PREROLL`) before each row, started from the
+    reference's state there; every other row is the reference's.
     """
     ds = sig.dataset
     u, bias = _inputs(sig, base)
@@ -155,22 +182,44 @@ def observe(plant: Plant, sig: Signals, gain: float = OBSERVER_GAIN,
     target_q[:, qi], target_v[:, vi] = q_meas, ds.qd
     gain_q, gain_v = np.zeros(m.nq), np.zeros(m.nv)
     gain_q[qi], gain_v[vi] = gain, gain
-    mujoco.mj_resetData(m, d)
-    plant.set_state(q_meas[0], ds.qd[0])
     pos, vel, ctrl = d.qpos, d.qvel, d.ctrl
-    for i in range(ds.n_samples):
-        pos += gain_q * (target_q[i] - pos)
-        vel += gain_v * (target_v[i] - vel)
-        qpos[i], qvel[i] = pos, vel
-        ctrl[:] = u[i]
-        mujoco.mj_step(m, d, nstep=n_sub)
-        # |qvel| < 1e4 holds when the squared norm is under 1e8 (one reduction, NaN fails it);
-        # MuJoCo's own checks leave no NaN in qpos from a finite qvel
-        if not vel.dot(vel) < 1e8 and not (np.isfinite(pos).all()
-                                           and np.abs(vel).max() < 1e4):
-            mujoco.mj_resetData(m, d)
-            plant.set_state(q_meas[i], ds.qd[i])
+    if warm is None:
+        segments = [(0, ds.n_samples - 1)]
+    else:
+        (ref_q, ref_v), rows = warm
+        qpos[:], qvel[:] = ref_q, ref_v
+        segments = _segments(rows, int(round((OBSERVER_LEAD + PREROLL) / sig.dt)))
+    for a, b in segments:
+        mujoco.mj_resetData(m, d)
+        if warm is None:
+            plant.set_state(q_meas[a], ds.qd[a])
+        else:
+            pos[:], vel[:] = ref_q[a], ref_v[a]
+        for i in range(a, b + 1):
+            pos += gain_q * (target_q[i] - pos)
+            vel += gain_v * (target_v[i] - vel)
+            qpos[i], qvel[i] = pos, vel
+            ctrl[:] = u[i]
+            mujoco.mj_step(m, d, nstep=n_sub)
+            # |qvel| < 1e4 holds when the squared norm is under 1e8 (one reduction, NaN fails
+            # it); MuJoCo's own checks leave no NaN in qpos from a finite qvel
+            if not vel.dot(vel) < 1e8 and not (np.isfinite(pos).all()
+                                               and np.abs(vel).max() < 1e4):
+                mujoco.mj_resetData(m, d)
+                plant.set_state(q_meas[i], ds.qd[i])
     return qpos, qvel
+
+
+def _segments(rows: np.ndarray, lead: int) -> list[tuple[int, int]]:
+    """Row spans ``(first, last)`` covering ``lead`` rows before each of ``rows``, merged."""
+    spans: list[tuple[int, int]] = []
+    for r in np.sort(np.asarray(rows, int)):
+        a = max(0, int(r) - lead)
+        if spans and a <= spans[-1][1] + 1:
+            spans[-1] = (spans[-1][0], int(r))
+        else:
+            spans.append((a, int(r)))
+    return spans
 
 
 def _equilibrium(plant: Plant, s: _Sides, lo: float, hi: float, iters: int = 30) -> None:
@@ -294,8 +343,13 @@ class _Problem:
 
     def __init__(self, sig: Signals, joint: str, build: Callable[[np.ndarray], Effect],
                  loaded: Callable[[Effect], list[tuple[float, float]]],
-                 base: Hypothesis | None = None) -> None:
+                 base: Hypothesis | None = None, warm_start: bool = False,
+                 pinned: Callable[[Effect], dict[str, str]] | None = None) -> None:
         self.sig, self.joint, self.build, self.loaded = sig, joint, build, loaded
+        #: parameters of a fitted effect that its build holds at a bound, and why
+        self.pinned = pinned or (lambda eff: {})
+        #: off-grid observers warm-started (see :data:`OBSERVER_LEAD`)
+        self.warm_start = warm_start
         #: a first effect this one is fitted on top of (its effects go into the plant first)
         self.base = Hypothesis() if base is None else base
         self.horizon = int(round(HORIZON / sig.dt))
@@ -309,19 +363,38 @@ class _Problem:
         #: the nominal (or base) model's mean squared error on the fit windows
         self.nominal_mse = float(np.mean(nominal ** 2))
         self._grid_memo: dict[tuple[tuple[float, ...], str], np.ndarray] = {}
+        self._memo: dict[tuple[tuple[float, ...], str], np.ndarray] = {}  # off-grid ones
+        #: whole-run observers (log parameters -> states), the warm starts off the grid
+        self._references: dict[tuple[float, ...], tuple[np.ndarray, np.ndarray]] = {}
         #: log parameters of a known effect (set by :func:`true_problem`), else ``None``.
         self.true_x: np.ndarray | None = None
 
-    def hypothesis(self, x: np.ndarray, mode: str, starts: np.ndarray) -> Hypothesis:
+    def hypothesis(self, x: np.ndarray, mode: str, starts: np.ndarray,
+                   exact: bool = True) -> Hypothesis:
+        """The hypothesis at log parameters ``x``, link sides started in ``mode``.
+
+        ``exact=False`` (only for the fit windows): the observer is warm-started from the
+        nearest whole-run one (see :data:`OBSERVER_LEAD`).
+        """
         eff = self.build(np.exp(x))
         key = tuple(np.round(x, 12))
         base = self.base
-        if self._last is None or self._last[0] != key:  # the grid tries every mode at each x
-            self._last = (key, Plant(self.sig.nominal.robot, (*base.effects, eff)), None)
+        warm = (self.warm_start and not exact and bool(self._references)
+                and np.array_equal(starts, self.starts))
+        if self._last is None or self._last[0] != (key, warm):  # every mode tried at one x
+            self._last = ((key, warm), Plant(self.sig.nominal.robot, (*base.effects, eff)),
+                          None)
         _, plant, observed = self._last
         if observed is None and mode != "preroll":
-            observed = observe(plant, self.sig, base=base)
-            self._last = (key, plant, observed)
+            if warm:  # from the nearest whole-run observer (log-parameter distance)
+                near = min(self._references,
+                           key=lambda r: float(np.sum((np.asarray(r) - x) ** 2)))
+                observed = observe(plant, self.sig, base=base,
+                                   warm=(self._references[near], self.starts))
+            else:
+                observed = observe(plant, self.sig, base=base)
+                self._references[key] = observed
+            self._last = ((key, warm), plant, observed)
         hidden = link_states(self.sig, plant, self.joint, starts, mode, self.loaded(eff),
                              observed, base)
         hyp = Hypothesis((eff,), label=f"{eff.name}:{self.joint}", hidden=hidden)
@@ -344,15 +417,31 @@ class _Problem:
         """
         key = (tuple(np.round(x, 12)), mode)
         if key not in self._grid_memo:
-            self._grid_memo[key] = self.residual(x, mode)
+            self._grid_memo[key] = self.residual(x, mode, exact=True)
         return self._grid_memo[key]
 
-    def residual(self, x: np.ndarray, mode: str) -> np.ndarray:
+    def residual(self, x: np.ndarray, mode: str, exact: bool = False) -> np.ndarray:
+        """Open-loop errors of the fit windows at ``x`` in ``mode``, flattened.
+
+        Off the grid the observer may be warm-started (``exact=False``, see
+        :data:`OBSERVER_LEAD`). A point already replayed is not replayed again (a line
+        search's best point, the refinement's start).
+        """
+        key = (tuple(np.round(x, 12)), mode)
+        known = self._grid_memo.get(key)
+        if known is None and not exact:
+            known = self._memo.get(key)
+        if known is not None:
+            return known.copy()
         try:
-            hyp = self.hypothesis(x, mode, self.starts)
+            hyp = self.hypothesis(x, mode, self.starts, exact)
         except ValueError:  # parameters the effect rejects (a spring too stiff to step)
-            return np.full(self.size, DIVERGED)
-        return rollout_errors(self.sig, hyp, self.starts, self.horizon).ravel()
+            r = np.full(self.size, DIVERGED)
+        else:
+            r = rollout_errors(self.sig, hyp, self.starts, self.horizon).ravel()
+        if not exact:
+            self._memo[key] = r
+        return r.copy()
 
 
 def _robust_cost(r: np.ndarray, scale: float) -> float:
@@ -424,6 +513,8 @@ def _solve(problem: _Problem, grid: Sequence[np.ndarray], lower: np.ndarray,
     mode = min(MODES, key=lambda md: float(np.mean(per_mode[md][1][keep])))
     best = (per_mode[mode][0], per_mode[mode][2], mode)
     x0 = np.clip(best[1], lower + 1e-9, upper - 1e-9)
+    if problem.warm_start and mode != "preroll":  # whole-run: the refinement's warm start
+        problem.grid_residual(x0, mode)
     sol = scipy.optimize.least_squares(problem.residual, x0, args=(mode,), method="trf",
                                        bounds=(lower, upper), diff_step=0.03, x_scale=1.0,
                                        max_nfev=MAX_NFEV, loss="cauchy", f_scale=scale)
@@ -447,17 +538,22 @@ def _solve(problem: _Problem, grid: Sequence[np.ndarray], lower: np.ndarray,
 
 def _finish(problem: _Problem, cand: Candidate, names: Sequence[str], x: np.ndarray,
             mode: str, info: dict[str, object]) -> Fit:
-    values = {k: float(v) for k, v in zip(names, np.exp(x), strict=True)}
     se = np.asarray(info["se_log"], float)
     ident = {k: bool(np.isfinite(e) and e <= MAX_REL_SE) for k, e in zip(names, se, strict=True)}
     hyp = problem.hypothesis(x, mode, _all_starts(problem.sig, problem.horizon))
+    # the effect's own values: its build may hold one at a bound (a spring's rotor)
+    values = {k: float(getattr(hyp.effects[-1], k)) for k in names}
+    pinned = problem.pinned(hyp.effects[-1])
+    ident.update({k: False for k in pinned})
     fit = Fit(cand, values, ident, len(names), None, hyp, hyp.effects[-1])
     fit.notes.append(
         f"{cand.effect} on {cand.location}: the encoder reads the motor side; the link side "
         f"starts each replay window from a {mode} estimate (see sim2real/motor_side.py)"
     )
+    for k, why in pinned.items():
+        fit.notes.append(f"{cand.effect}:{cand.location}: {k} is not identifiable: {why}")
     for k in names:
-        if not ident[k]:
+        if not ident[k] and k not in pinned:
             fit.notes.append(f"{cand.effect}:{cand.location}: {k} is not identifiable from this "
                              "run (its relative standard error exceeds "
                              f"{MAX_REL_SE:.0%})")
@@ -511,19 +607,33 @@ def _link_inertia(sig: Signals, joint: str) -> float:
     return float(mm[j, j])
 
 
-def _elastic_problem(sig: Signals, joint: str, base: Hypothesis | None = None) -> _Problem:
+def _elastic_problem(sig: Signals, joint: str, base: Hypothesis | None = None,
+                     warm_start: bool = True) -> _Problem:
     _check_joint(sig, joint)
     effort = float(sig.scale[sig.nominal.robot.joint_names.index(joint)])
 
+    # the motor's mode against the held link, sqrt(stiffness / rotor), at most this (rad/s)
+    omega = 2.0 * np.pi * MOTOR_MODE_NYQUIST * 0.5 / sig.dt
+
     def build(p: np.ndarray) -> Effect:
+        rotor = max(float(p[2]), float(p[0]) / omega**2)
         return JointElasticity(location=joint, stiffness=float(p[0]), damping=float(p[1]),
-                               rotor=float(p[2]))
+                               rotor=rotor)
 
     def loaded(eff: Effect) -> list[tuple[float, float]]:
         span = MAX_PENETRATION + 2.0 * effort / eff.stiffness
         return [(-span, span)]
 
-    return _Problem(sig, joint, build, loaded, base)
+    def pinned(eff: Effect) -> dict[str, str]:
+        mode = np.sqrt(eff.stiffness / eff.rotor)
+        if mode < (1.0 - 1e-3) * omega:
+            return {}
+        return {"stiffness": f"the motor mode sits at its bound ({mode / (2 * np.pi):.0f} Hz, "
+                f"{MOTOR_MODE_NYQUIST:.0%} of the encoder's Nyquist frequency): the run bounds "
+                "the stiffness from below only, a transmission this stiff is rigid to the "
+                "encoder (the rotor then acts as armature)"}
+
+    return _Problem(sig, joint, build, loaded, base, warm_start=warm_start, pinned=pinned)
 
 
 def true_problem(sig: Signals, eff: Backlash | JointElasticity,
@@ -545,13 +655,15 @@ def true_problem(sig: Signals, eff: Backlash | JointElasticity,
     return problem
 
 
-def fit_joint_elasticity(sig: Signals, joint: str, base: Hypothesis | None = None) -> Fit:
+def fit_joint_elasticity(sig: Signals, joint: str, base: Hypothesis | None = None,
+                         warm_start: bool = True) -> Fit:
     """Transmission compliance on ``joint``: ``stiffness``, ``damping``, ``rotor`` (see module).
 
     With ``base`` (a first effect's hypothesis), the spring is fitted on top of it and the
-    fit's hypothesis replays both.
+    fit's hypothesis replays both. ``warm_start=False`` runs every evaluation's observer
+    over the whole run (the reference of ``simgap sim2real-bench``).
     """
-    problem = _elastic_problem(sig, joint, base)
+    problem = _elastic_problem(sig, joint, base, warm_start)
     inertia = _link_inertia(sig, joint)
     grid = []
     for f in ELASTIC_FREQS:

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from simgap.models import load_robot
-from simgap.models.effects import Backlash, JointElasticity
+from simgap.models.effects import Backlash, JointElasticity, Plant
 from simgap.sim2real import motor_side
+from simgap.sim2real.diagnose import PENALTY
 from simgap.sim2real.dynamics import NominalModel
 from simgap.sim2real.independent import draw_case, generate, nominal
 from simgap.sim2real.recorder import record
@@ -85,7 +86,6 @@ def test_wrist_play_keeps_the_mode_that_replays_it(arm6):
     assert _shrink(sig, fit) > 0.5
 
 
-
 def test_heavy_rotor_play_is_fitted_from_a_heavy_start():
     """Play behind a 5.6 kg m^2 rotor on q3 (an independently generated closed-loop run,
     sim2real-independent case 54 cut to 8 s at 500 Hz): from the 0.01 guess alone the fit
@@ -96,3 +96,65 @@ def test_heavy_rotor_play_is_fitted_from_a_heavy_start():
     assert fit.parameters["width"] == pytest.approx(case.params["width"], rel=0.15)
     assert fit.parameters["rotor"] == pytest.approx(case.hidden["rotor"], rel=0.15)
     assert fit.identifiable == {"width": True, "rotor": True}
+
+
+def test_warm_started_spring_observer_follows_the_whole_run_one(arm6):
+    """Off the grid a spring's observer runs only before the fit windows, started from the
+    nearest whole-run observer: from its own states it reproduces them at the window starts,
+    from a neighbouring stiffness it gives the fit cost the whole-run observer gives, and it
+    steps fewer rows. Gear play is not warm-started."""
+    truth = JointElasticity(location="q4", stiffness=1e4, damping=20.0, rotor=0.2)
+    sig = _signals(arm6, truth, seed=3)
+    problem = motor_side._elastic_problem(sig, "q4")
+    x = np.log([1e4, 20.0, 0.2])
+    plant = Plant(arm6, (problem.build(np.exp(x)),))
+    exact = motor_side.observe(plant, sig)
+    warm = motor_side.observe(plant, sig, warm=(exact, problem.starts))
+    rows = problem.starts
+    # (to the constraint solver's warm start, which a restart clears)
+    np.testing.assert_allclose(warm[0][rows], exact[0][rows], atol=1e-5)
+    np.testing.assert_allclose(warm[1][rows], exact[1][rows], atol=1e-3)
+    lead = int(round((motor_side.OBSERVER_LEAD + motor_side.PREROLL) / sig.dt))
+    stepped = sum(b - a + 1 for a, b in motor_side._segments(rows, lead))
+    assert stepped < 0.7 * sig.dataset.n_samples
+
+    problem.grid_residual(x, "observer")  # the whole-run reference
+    near = x + np.array([0.4, 0.0, 0.0])
+    warm_cost = motor_side._robust_cost(problem.residual(near, "observer"), problem.scale)
+    exact_cost = motor_side._robust_cost(problem.residual(near, "observer", exact=True),
+                                         problem.scale)
+    assert warm_cost == pytest.approx(exact_cost, rel=0.02)
+    assert not motor_side._backlash_problem(sig, "q4").warm_start
+
+
+def test_segments_cover_the_lead_before_each_row_merged():
+    """Spans start ``lead`` rows before each row (not before 0) and merge when they touch."""
+    assert motor_side._segments(np.array([50, 20, 10, 100]), 15) == [(0, 20), (35, 50),
+                                                                     (85, 100)]
+
+
+def test_spring_motor_mode_is_held_below_nyquist_so_a_q3_play_is_not_a_spring(arm6):
+    """A small q3 play (sim2real-check case 90's recording, cut to 8 s): a spring whose motor
+    mode sits at the encoder's Nyquist frequency (246 Hz at 500 Hz) replayed its rattle
+    better than the play did. Held to 0.8 of Nyquist, it scores worse than the play."""
+    ds = record(arm6, [Backlash(location="q3", width=0.00587)], seconds=SECONDS,
+                seed=793218300, noise_q=1e-4, noise_qd=1e-3)
+    sig = prepare(ds, NominalModel(arm6))
+    problem = motor_side._elastic_problem(sig, "q3")
+    omega = 2 * np.pi * motor_side.MOTOR_MODE_NYQUIST * 0.5 / sig.dt
+    held = problem.build(np.array([1e7, 100.0, 1e-2]))
+    assert np.sqrt(held.stiffness / held.rotor) == pytest.approx(omega)
+    assert problem.build(np.array([1e4, 1.0, 1.0])).rotor == 1.0
+
+    spring = motor_side.fit_joint_elasticity(sig, "q3")
+    mode = np.sqrt(spring.parameters["stiffness"] / spring.parameters["rotor"])
+    assert mode <= omega * (1 + 1e-9)
+    if mode >= (1 - 1e-3) * omega:  # held at the bound: the stiffness is flagged, with why
+        assert not spring.identifiable["stiffness"]
+        assert any("motor mode sits at its bound" in n for n in spring.notes)
+    play = motor_side.fit_backlash(sig, "q3")
+
+    def score(fit):
+        return motor_side.replay_gap(sig, fit) * (1 + PENALTY * fit.n_params)
+
+    assert score(play) < score(spring)
