@@ -73,6 +73,12 @@ NAMED_MIN_EXCESS = 5.0
 #: ``sim2real-check``: |t| < 8, its q5 offsets of 0.017-0.028 rad: |t| 100-270.
 BIAS_BLOCKS = 10
 BIAS_MIN_T = 30.0
+#: A second-effect bias that only the block test finds must cut the first effect's held-out
+#: gap by this share (as a single one must shrink the gap by 2 %). On what a payload leaves
+#: (sim2real-check case 191) a 0.03 rad q5 offset gives |t| = 173; on what the first effect
+#: leaves in 17 single-effect arm6 cases (friction, payload, delay, bias), every joint's
+#: |t| <= 7.6.
+BIAS_MIN_GAIN = 0.02
 #: Second effect (forward selection): the ``PAIR_SHORTLIST`` best residual-domain fits on
 #: what the first leaves are refitted jointly with it; one is significant when it removes
 #: ``PAIR_MIN_DROP`` of the held-out residual left, with Student's t over the held-out
@@ -197,19 +203,20 @@ def _significant(rel: float, t: float, excess: float) -> bool:
     return rel >= PAIR_MIN_DROP and t >= PAIR_MIN_T and excess >= PAIR_MIN_EXCESS
 
 
-def bias_consistency(sig: Signals, fit: Fit) -> float:
+def bias_consistency(sig: Signals, fit: Fit, target: np.ndarray | None = None) -> float:
     """Student's t of a sensor bias fitted block by block (:data:`BIAS_BLOCKS`), 0 for others.
 
     Each block's estimate is the least-squares scale of the fit's linearised signature
     (``yhat / bias``) on that block's residual (train and held-out rows, normalised by the
-    actuator scales).
+    actuator scales); ``target``: the residual a first effect leaves (default: the run's).
     """
     if fit.candidate.effect != "sensor_bias" or fit.yhat is None:
         return 0.0
     b = float(fit.parameters.get("bias", 0.0))
-    if b == 0.0:
+    if b == 0.0 or not np.any(fit.yhat):
         return 0.0
-    x, y = fit.yhat / b / sig.scale, sig.ef / sig.scale
+    x = fit.yhat / b / sig.scale
+    y = (sig.ef if target is None else target) / sig.scale
     rows = np.flatnonzero(sig.train | sig.test)
     est = []
     for block in np.array_split(rows, BIAS_BLOCKS):
@@ -569,7 +576,10 @@ def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[
     they act on (:func:`drop_test`: relative drop, t over held-out blocks, excess over
     the noise floor;
     a bias seen on ``ee``: :func:`_ee_significant`), and the pair is replayed: it must
-    leave under ``PAIR_GAIN`` of ``first``'s held-out gap. ``elastic_fit`` (the crane's
+    leave under ``PAIR_GAIN`` of ``first``'s held-out gap. After a residual-domain first
+    effect a bias whose estimate holds block by block on what the first leaves
+    (:func:`bias_consistency`) is kept too when the pair cuts that gap by
+    :data:`BIAS_MIN_GAIN`. ``elastic_fit`` (the crane's
     one-PCD model) is also tried. A rattling joint's own residual is left out of the tests.
     After a residual-domain first effect, the joint it leaves loudest (over
     ``MOTOR_SIDE_EXCESS`` noise floors; not one whose friction the first effect is) gets a
@@ -607,7 +617,8 @@ def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[
     tried.sort(key=lambda p: p[1] * (1 + PENALTY * p[0].n_params))
     shortlist = [f for f, _ in tried[:PAIR_SHORTLIST]]
     if not motor:
-        shortlist += [f for f, _ in tried[PAIR_SHORTLIST:] if _ee_significant(sig, f, first)[0]]
+        shortlist += [f for f, _ in tried[PAIR_SHORTLIST:] if _ee_significant(sig, f, first)[0]
+                      or abs(bias_consistency(sig, f, target)) >= BIAS_MIN_T]
     log: list[dict[str, Any]] = []
     best: tuple[Fit, Fit, float] | None = None
     best_pen = np.inf
@@ -626,15 +637,22 @@ def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[
         # gear play or a deflected spring offsets the encoder from the link like a bias:
         # after a motor-side effect the kinematic residual is no evidence for an encoder offset
         ee_ok = ee_ok and not motor
-        ok = _significant(rel, t, excess) or ee_ok
+        # an offset that holds block by block on what a residual-domain first effect leaves
+        # (a wrist offset's gravity term, far under the noise): as for a single bias
+        block_t = 0.0 if motor else bias_consistency(sig, f2, sig.ef - (
+            f1.yhat if f1.yhat is not None else 0.0))
+        consistent = abs(block_t) >= BIAS_MIN_T
+        ok = _significant(rel, t, excess) or ee_ok or consistent
         entry = {"effect": f2.candidate.effect, "location": f2.candidate.location,
                  "relative_drop": rel, "t": t, "excess": excess, "ee_ratio": ee_ratio,
-                 "ee_excess": ee_excess, "significant": ok}
+                 "ee_excess": ee_excess, "block_t": block_t, "significant": ok}
         if ok:
             g = _replay_gap(sig, f1.hypothesis.combine(f2.hypothesis), starts, horizon)
             entry["gap_after"] = g
             pen = g * (1 + PENALTY * f2.n_params)
-            if g < PAIR_GAIN * first_gap and (best is None or pen < best_pen):
+            gain = (PAIR_GAIN if _significant(rel, t, excess) or ee_ok
+                    else 1.0 - BIAS_MIN_GAIN)
+            if g < gain * first_gap and (best is None or pen < best_pen):
                 best, best_pen = (f1, f2, g), pen
         log.append(entry)
     names = sig.nominal.robot.joint_names

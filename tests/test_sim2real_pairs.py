@@ -9,7 +9,7 @@ import pytest
 
 import simgap
 from simgap.sim2real.candidates import Candidate
-from simgap.sim2real.diagnose import delay_location, diagnose, drop_test
+from simgap.sim2real.diagnose import BIAS_MIN_T, delay_location, diagnose, drop_test
 from simgap.sim2real.dynamics import NominalModel
 from simgap.sim2real.fit import fit_candidate
 from simgap.sim2real.recorder import record
@@ -129,3 +129,20 @@ def test_spring_after_a_payload_is_the_second_effect(arm6) -> None:
     assert first["effect"] == "payload" and first["location"] in ("ee", "link5")
     assert (second["effect"], second["location"]) == ("joint_elasticity", "q2")
     assert out["two_effect"]["gap_after"] < 0.75 * out["gap_after"]
+
+
+def test_wrist_offset_after_a_payload_is_found_by_its_block_consistency(arm6) -> None:
+    """A 0.03 rad q5 offset behind a payload (sim2real-check case 191's recording, cut to 8 s)
+    moves the replay by a few % only, under the drop test; its estimate on what the payload
+    leaves holds block by block (|t| >= BIAS_MIN_T), so it is the second effect. The lone
+    payload of the test above gets no such partner."""
+    ds = record(arm6, ("payload:link4:mass=4.17", "sensor_bias:q5:bias=-0.02973"),
+                seconds=SECONDS, seed=397278223, **NOISE)
+    out = diagnose(ds)
+    assert (out["effect"], out["location"]) == ("payload", "link4")
+    second = out["two_effect"]["effects"][1]
+    assert (second["effect"], second["location"]) == ("sensor_bias", "q5")
+    assert second["parameters"]["bias"] == pytest.approx(-0.02973, rel=0.15)
+    entry = next(e for e in out["two_effect_search"]
+                 if (e["effect"], e["location"]) == ("sensor_bias", "q5"))
+    assert abs(entry["block_t"]) >= BIAS_MIN_T
