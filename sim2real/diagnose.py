@@ -641,8 +641,8 @@ def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[
         # (a wrist offset's gravity term, far under the noise): as for a single bias
         block_t = 0.0 if motor else bias_consistency(sig, f2, sig.ef - (
             f1.yhat if f1.yhat is not None else 0.0))
-        consistent = abs(block_t) >= BIAS_MIN_T
-        ok = _significant(rel, t, excess) or ee_ok or consistent
+        strong = _significant(rel, t, excess) or ee_ok
+        ok = strong or abs(block_t) >= BIAS_MIN_T
         entry = {"effect": f2.candidate.effect, "location": f2.candidate.location,
                  "relative_drop": rel, "t": t, "excess": excess, "ee_ratio": ee_ratio,
                  "ee_excess": ee_excess, "block_t": block_t, "significant": ok}
@@ -650,8 +650,7 @@ def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[
             g = _replay_gap(sig, f1.hypothesis.combine(f2.hypothesis), starts, horizon)
             entry["gap_after"] = g
             pen = g * (1 + PENALTY * f2.n_params)
-            gain = (PAIR_GAIN if _significant(rel, t, excess) or ee_ok
-                    else 1.0 - BIAS_MIN_GAIN)
+            gain = PAIR_GAIN if strong else 1.0 - BIAS_MIN_GAIN
             if g < gain * first_gap and (best is None or pen < best_pen):
                 best, best_pen = (f1, f2, g), pen
         log.append(entry)

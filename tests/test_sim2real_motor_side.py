@@ -145,6 +145,8 @@ def test_spring_motor_mode_is_held_below_nyquist_so_a_q3_play_is_not_a_spring(ar
     held = problem.build(np.array([1e7, 100.0, 1e-2]))
     assert np.sqrt(held.stiffness / held.rotor) == pytest.approx(omega)
     assert problem.build(np.array([1e4, 1.0, 1.0])).rotor == 1.0
+    assert set(problem.pinned(held)) == {"stiffness"}  # on the bound: flagged, with why
+    assert problem.pinned(problem.build(np.array([1e4, 1.0, 1.0]))) == {}
 
     spring = motor_side.fit_joint_elasticity(sig, "q3")
     mode = np.sqrt(spring.parameters["stiffness"] / spring.parameters["rotor"])
