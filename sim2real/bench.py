@@ -1,6 +1,11 @@
 """Speed of the motor-side fits: ``simgap sim2real-bench --out results/perf``.
 
-A joint-elasticity fit with its off-grid observers warm-started
+Two benchmarks, each against a baseline measured in the same run:
+
+* ``sim2real_replay``: the open-loop window replays every fit evaluation makes, in MuJoCo's
+  batched C loop (:func:`~simgap.sim2real.rollout.batched_rollout`) against the per-step
+  Python loop, on the same windows (the errors must agree to 1e-12).
+* ``sim2real_fit``: a joint-elasticity fit with its off-grid observers warm-started
 (:data:`~simgap.sim2real.motor_side.OBSERVER_LEAD`) against the same fit with every
 observer run over the whole recording, on the same recordings, interleaved and repeated (the
 machines are noisy: the ratio of medians is what to read). CPU time of one process, BLAS on
@@ -21,8 +26,8 @@ from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from simgap.models import load_robot
-from simgap.models.effects import JointElasticity
-from simgap.sim2real import motor_side
+from simgap.models.effects import Backlash, JointElasticity, Plant
+from simgap.sim2real import motor_side, rollout
 from simgap.sim2real.dataset import write_text_atomic
 from simgap.sim2real.dynamics import NominalModel
 from simgap.sim2real.recorder import record
@@ -54,12 +59,8 @@ def run_bench(out: Path, reps: int = 3, seconds: float = 20.0) -> str:
                                  "cpu_s": cpu, "gap": motor_side.replay_gap(sig, fit),
                                  **{f"fit_{n}": v for n, v in fit.parameters.items()}})
                     bar.update()
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
-    writer.writeheader()
-    writer.writerows(rows)
     out.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(out / "sim2real_fit.csv", buf.getvalue())
+    _write_csv(out / "sim2real_fit.csv", rows)
     lines = []
     for joint, *_ in SPRINGS:
         cpu = {w: np.median([r["cpu_s"] for r in rows if r["joint"] == joint
@@ -77,6 +78,58 @@ def run_bench(out: Path, reps: int = 3, seconds: float = 20.0) -> str:
     return summary
 
 
+def _write_csv(path: Path, rows: list[dict[str, object]]) -> None:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text_atomic(path, buf.getvalue())
+
+
+def run_replay_bench(out: Path, reps: int = 5, seconds: float = 20.0) -> str:
+    """Replay a backlash run's fit windows ``reps`` times both ways; write CSV and Markdown."""
+    if reps < 1:
+        raise ValueError(f"reps must be >= 1, got {reps}")
+    robot = load_robot("arm6")
+    effect = Backlash(location="q3", width=0.01, rotor=0.01)
+    ds = record(robot, [effect], seconds=seconds, seed=7, noise_q=1e-4, noise_qd=1e-3)
+    sig = prepare(ds, NominalModel(robot))
+    horizon = int(round(rollout.HORIZON / sig.dt))
+    starts = motor_side._fit_starts(sig, horizon)
+    plant = Plant(robot, (effect,))
+    n_sub = rollout.substeps(plant.model, sig.dt)
+    bias = np.zeros(sig.n)
+    rows: list[dict[str, object]] = []
+    errors = {}
+    with threadpool_limits(1, "blas"), quiet_mujoco():
+        for rep in range(reps):
+            for way in ("python", "batched"):
+                err = np.zeros((len(starts), horizon, sig.n))
+                t0 = time.process_time()
+                if way == "python":
+                    rollout._replay(plant, starts, horizon, ds.u, bias, sig.qf, sig.qdf,
+                                    plant.qpos_idx, n_sub, np.random.default_rng(0), err)
+                else:
+                    rollout._replay_batched(plant, starts, horizon, ds.u, bias, sig.qf,
+                                            sig.qdf, n_sub, err)
+                rows.append({"way": way, "rep": rep, "windows": len(starts),
+                             "steps": len(starts) * horizon * n_sub,
+                             "cpu_s": time.process_time() - t0})
+                errors[way] = err
+    out.mkdir(parents=True, exist_ok=True)
+    _write_csv(out / "sim2real_replay.csv", rows)
+    cpu = {w: float(np.median([r["cpu_s"] for r in rows if r["way"] == w]))
+           for w in ("python", "batched")}
+    diff = float(np.max(np.abs(errors["python"] - errors["batched"])))
+    line = (f"{len(starts)} windows of {horizon} samples (backlash on q3, {seconds:g} s at "
+            f"500 Hz): Python loop {1e3 * cpu['python']:.1f} ms, batched "
+            f"{1e3 * cpu['batched']:.1f} ms CPU (median of {reps}): ratio "
+            f"{cpu['batched'] / cpu['python']:.2f}; largest difference {diff:.1e} rad")
+    cmd = f"simgap sim2real-bench --out {out} --reps {reps} --seconds {seconds:g}"
+    write_text_atomic(out / "sim2real_replay.md", f"Command: `{cmd}`\n\n- {line}\n")
+    return line
+
+
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Add ``sim2real-bench``."""
     p = subparsers.add_parser("sim2real-bench", help="speed of the motor-side fits")
@@ -87,5 +140,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    print(run_replay_bench(args.out, args.reps, args.seconds))
     print(run_bench(args.out, args.reps, args.seconds))
     return 0

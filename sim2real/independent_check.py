@@ -168,6 +168,8 @@ def summarise(rows: list[dict[str, Any]]) -> str:
              f" -> {r['found_effect']}:{r['found_location']}; top "
              f"{r['top3']}" for r in rows if not r["effect_ok"] or r["location_ok"] is False]
     cpu = [float(r["cpu_s"]) for r in rows]
+    # the issue's budget is per 20 s at 500 Hz: CPU scaled to 10 000 samples per case
+    per = [float(r["cpu_s"]) * 10_000 / (float(r["seconds"]) * float(r["rate"])) for r in rows]
     seen = [r for r in eff if r.get("detectable") is True]
     unseen = [r for r in eff if r.get("detectable") is False]
     return f"""## sim2real-independent: {len(rows)} cases
@@ -185,7 +187,9 @@ def summarise(rows: list[dict[str, Any]]) -> str:
 - parameters within 15 % (delay within one sample), correctly named: {_frac(eff, 'param_ok')}
 - relative parameter error (largest over the parameters): {perr or 'n/a'}
 - median held-out shrink, correctly named: {np.median(shr) if shr else float('nan'):.1%}
-- CPU per diagnosis: median {np.median(cpu):.1f} s, max {max(cpu):.1f} s
+- CPU per diagnosis: median {np.median(cpu):.1f} s, max {max(cpu):.1f} s; scaled to 10 000
+  samples (20 s at 500 Hz, the budget's unit; the runs are sampled at 250-1000 Hz):
+  median {np.median(per):.1f} s, max {max(per):.1f} s
 
 ### Per variant
 

@@ -32,7 +32,12 @@ grid over that and :data:`ROTOR_FRACTION` of the joint's inertia, with a line se
 rotor too, and the better replay of the fit windows is kept.
 A spring's rotor is held where its motor mode stays below :data:`MOTOR_MODE_NYQUIST` of the
 encoder's Nyquist frequency. Off the grid a spring's observer is warm-started
-(:data:`OBSERVER_LEAD`); every replayed point is remembered, none is replayed twice.
+(:data:`OBSERVER_LEAD`); every replayed point is remembered, none is replayed twice, and a
+whole-run observer is shared by the modes and line searches that reach the same point. The
+heavy-rotor retry line-searches only in the light solve's mode and the one its grid favours.
+Cost: the observer is a per-sample Python loop around ``mj_step`` (it pulls the state onto
+every measurement); the pre-rolls and the fit windows' replays run batched in MuJoCo's C loop
+(:func:`~simgap.sim2real.rollout.batched_rollout`).
 A parameter is flagged non-identifiable when its linearised standard error (windows counted
 as the independent observations) exceeds :data:`MAX_REL_SE` (relative).
 """
@@ -55,7 +60,10 @@ from simgap.sim2real.rollout import (
     DIVERGED,
     HORIZON,
     Hypothesis,
+    batched_rollout,
+    cached_plant,
     gap,
+    quiet_mujoco,
     rollout_errors,
     shifted_inputs,
     substeps,
@@ -73,7 +81,7 @@ PREROLL = 0.05
 #: make the link's error decay (sim2real-check case 156's q3 spring: the fit windows' robust
 #: cost within 2 % of the whole-run observer's, one and a half grid steps off). The saving is
 #: small: ``simgap sim2real-bench`` (results/perf/sim2real_fit.md) measured a spring fit's CPU
-#: at 0.82-1.08 of the whole-run observers' (``fit_joint_elasticity(warm_start=False)``).
+#: at 0.82-1.09 of the whole-run observers' (``fit_joint_elasticity(warm_start=False)``).
 #: Not for gear play: a link floating in its play keeps the start's error until it hits a
 #: stop (the same case's q3 play: a cost that hardly moved with the width).
 OBSERVER_LEAD = 0.2
@@ -178,10 +186,12 @@ def observe(plant: Plant, sig: Signals, gain: float = OBSERVER_GAIN,
     # The pull onto the measurements as one dense update of the whole state (gain 0 off the
     # controlled joints: the same arithmetic on them, an exact no-op elsewhere), on views
     # held across the loop: the loop runs once per sample, its overhead was most of a fit.
-    target_q, target_v = np.zeros_like(qpos), np.zeros_like(qvel)
-    target_q[:, qi], target_v[:, vi] = q_meas, ds.qd
-    gain_q, gain_v = np.zeros(m.nq), np.zeros(m.nv)
-    gain_q[qi], gain_v[vi] = gain, gain
+    # pos <- keep * pos + pull[i]: keep = 1 - gain and pull = gain * measured on the
+    # controlled joints, keep = 1 and pull = 0 (an exact no-op) elsewhere
+    pull_q, pull_v = np.zeros_like(qpos), np.zeros_like(qvel)
+    pull_q[:, qi], pull_v[:, vi] = gain * q_meas, gain * ds.qd
+    keep_q, keep_v = np.ones(m.nq), np.ones(m.nv)
+    keep_q[qi], keep_v[vi] = 1.0 - gain, 1.0 - gain
     pos, vel, ctrl = d.qpos, d.qvel, d.ctrl
     if warm is None:
         segments = [(0, ds.n_samples - 1)]
@@ -196,8 +206,10 @@ def observe(plant: Plant, sig: Signals, gain: float = OBSERVER_GAIN,
         else:
             pos[:], vel[:] = ref_q[a], ref_v[a]
         for i in range(a, b + 1):
-            pos += gain_q * (target_q[i] - pos)
-            vel += gain_v * (target_v[i] - vel)
+            pos *= keep_q
+            pos += pull_q[i]
+            vel *= keep_v
+            vel += pull_v[i]
             qpos[i], qvel[i] = pos, vel
             ctrl[:] = u[i]
             mujoco.mj_step(m, d, nstep=n_sub)
@@ -294,34 +306,47 @@ def link_states(sig: Signals, plant: Plant, joint: str, starts: np.ndarray, mode
     out_q[:, s.lq], out_v[:, s.lv] = qf[:, j], sig.qdf[:, j]  # elsewhere: on the motor
     if mode == "hybrid":
         out_q, out_v = observed[0].copy(), observed[1].copy()
-    for st in starts:
-        s0 = max(0, int(st) - pre)
-        best: tuple[float, float, float] | None = None
-        for cand in ([None] if mode == "hybrid" else []) + list(loaded):
+    # Every window's candidates start at their pre-roll row (the loaded ones at their
+    # equilibrium), then all are rolled out together in MuJoCo's C loop, grouped by length.
+    starts = np.asarray(starts, int)
+    cands: list[tuple[float, float] | None] = ([None] if mode == "hybrid" else []) + list(loaded)
+    first = np.maximum(0, starts - pre)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    x0 = np.zeros((len(starts), len(cands), mujoco.mj_stateSize(m, spec)))
+    for w, s0 in enumerate(first):
+        for c, cand in enumerate(cands):
             mujoco.mj_resetData(m, d)
             plant.set_state(qf[s0], sig.qdf[s0])
             d.ctrl[:] = u[s0]
             if cand is None:  # hybrid: the observer's link state
                 d.qpos[s.lq], d.qvel[s.lv] = observed[0][s0, s.lq], observed[1][s0, s.lv]
-                mujoco.mj_forward(m, d)
             else:
                 _equilibrium(plant, s, *cand)
-            err = 0.0
-            for k in range(s0, int(st)):
-                d.ctrl[:] = u[k]
-                mujoco.mj_step(m, d, nstep=n_sub)
-                err += float(np.sum((d.qpos[qi] - qf[k + 1]) ** 2))
-            if not np.isfinite(err):
-                continue
-            if cand is None:
-                state = (observed[0][st, s.lq], observed[1][st, s.lv])
-            else:  # the pre-rolled offset from the motor, applied to the measured motor
-                state = (qf[st, j] - (d.qpos[s.mq] - d.qpos[s.lq]),
-                         sig.qdf[st, j] - (d.qvel[s.mv] - d.qvel[s.lv]))
-            if best is None or err < best[0]:
-                best = (err, *state)
-        if best is not None:
-            out_q[st, s.lq], out_v[st, s.lv] = best[1], best[2]
+            mujoco.mj_getState(m, d, x0[w, c], spec)
+    err = np.zeros((len(starts), len(cands)))
+    end_q, end_v = x0[:, :, 1:1 + m.nq].copy(), x0[:, :, 1 + m.nq:1 + m.nq + m.nv].copy()
+    lengths = starts - first
+    with quiet_mujoco():
+        for n_pre in np.unique(lengths[lengths > 0]):
+            ws = np.flatnonzero(lengths == n_pre)
+            rows = first[ws, None] + np.arange(n_pre)[None, :]
+            ctrl = np.repeat(u[rows], len(cands), axis=0)  # (window, candidate) major
+            qpos, qvel = batched_rollout(plant, x0[ws].reshape(len(ws) * len(cands), -1),
+                                         ctrl, n_sub)
+            qpos = qpos.reshape(len(ws), len(cands), n_pre, m.nq)
+            qvel = qvel.reshape(len(ws), len(cands), n_pre, m.nv)
+            err[ws] = np.sum((qpos[..., qi] - qf[rows + 1][:, None]) ** 2, axis=(2, 3))
+            end_q[ws], end_v[ws] = qpos[:, :, -1], qvel[:, :, -1]
+    err[~np.isfinite(err)] = np.inf
+    for w, st in enumerate(starts):
+        c = int(np.argmin(err[w]))
+        if not np.isfinite(err[w, c]):
+            continue
+        if cands[c] is None:
+            out_q[st, s.lq], out_v[st, s.lv] = observed[0][st, s.lq], observed[1][st, s.lv]
+        else:  # the pre-rolled offset from the motor, applied to the measured motor
+            out_q[st, s.lq] = qf[st, j] - (end_q[w, c, s.mq] - end_q[w, c, s.lq])
+            out_v[st, s.lv] = sig.qdf[st, j] - (end_v[w, c, s.mv] - end_v[w, c, s.lv])
     return out_q, out_v
 
 
@@ -382,8 +407,8 @@ class _Problem:
         warm = (self.warm_start and not exact and bool(self._references)
                 and np.array_equal(starts, self.starts))
         if self._last is None or self._last[0] != (key, warm):  # every mode tried at one x
-            self._last = ((key, warm), Plant(self.sig.nominal.robot, (*base.effects, eff)),
-                          None)
+            plant = cached_plant(self.sig.nominal.robot, (*base.effects, eff), self.sig.dt)
+            self._last = ((key, warm), plant, None)
         _, plant, observed = self._last
         if observed is None and mode != "preroll":
             if warm:  # from the nearest whole-run observer (log-parameter distance)
@@ -391,6 +416,8 @@ class _Problem:
                            key=lambda r: float(np.sum((np.asarray(r) - x) ** 2)))
                 observed = observe(plant, self.sig, base=base,
                                    warm=(self._references[near], self.starts))
+            elif key in self._references:  # replayed in another mode's line search
+                observed = self._references[key]
             else:
                 observed = observe(plant, self.sig, base=base)
                 self._references[key] = observed
@@ -453,13 +480,25 @@ def _robust_cost(r: np.ndarray, scale: float) -> float:
     return float(np.sum(scale**2 * np.log1p((r / scale) ** 2)))
 
 
+def _pick_mode(per_mode: dict[str, tuple[float, np.ndarray, np.ndarray]]) -> str:
+    """The mode the diagnosis' plain RMS gap favours, on the windows some mode predicts.
+
+    (A burst of rattle that none follows is left out: :data:`TRIM`.)
+    """
+    best_any = np.min([per_mode[md][1] for md in MODES], axis=0)
+    keep = best_any <= np.quantile(best_any, 1.0 - TRIM)
+    return min(MODES, key=lambda md: float(np.mean(per_mode[md][1][keep])))
+
+
 def _solve(problem: _Problem, grid: Sequence[np.ndarray], lower: np.ndarray,
-           upper: np.ndarray, second: int | None = None,
+           upper: np.ndarray, second: int | None = None, prior_mode: str | None = None,
            ) -> tuple[np.ndarray, str, dict[str, object]]:
     """Best grid point and mode, refined by ``least_squares``; returns x, mode, diagnostics.
 
     ``second``: a parameter the grid spans too, line-searched (over the grid's span of it)
-    after the first in every mode.
+    after the first. The line searches run in every mode, or, given ``prior_mode`` (the
+    mode an earlier solve of the same problem kept), only in it and in the one the grid
+    favours.
     """
     scale = problem.scale
     # per mode: the grid point of least robust cost, and its plain sum of squares there
@@ -485,7 +524,9 @@ def _solve(problem: _Problem, grid: Sequence[np.ndarray], lower: np.ndarray,
         values = [float(g[second]) for g in grid]
         pad = 0.25 * (max(values) - min(values)) + 0.25
         searches.append((second, lambda x0: (min(values) - pad, max(values) + pad)))
-    for md in MODES:
+    searched = MODES if prior_mode is None else tuple(
+        md for md in MODES if md in (prior_mode, _pick_mode(per_mode)))
+    for md in searched:
         for k, bounds in searches:
             cost0, _, xg = per_mode[md]
             x0 = np.clip(xg, lower + 1e-9, upper - 1e-9)
@@ -505,12 +546,9 @@ def _solve(problem: _Problem, grid: Sequence[np.ndarray], lower: np.ndarray,
                 r = problem.residual(x1, md)
                 per_mode[md] = (float(line.fun), np.mean(r.reshape(-1, per_window) ** 2, axis=1),
                                 x1)
-    # The mode is the one the diagnosis' plain RMS gap favours, on the windows that some
-    # mode predicts (a burst of rattle that none follows is left out); the parameters are
-    # the robust cost's.
-    best_any = np.min([per_mode[md][1] for md in MODES], axis=0)
-    keep = best_any <= np.quantile(best_any, 1.0 - TRIM)
-    mode = min(MODES, key=lambda md: float(np.mean(per_mode[md][1][keep])))
+    # The mode is the one the diagnosis' plain RMS gap favours; the parameters are the
+    # robust cost's.
+    mode = _pick_mode(per_mode)
     best = (per_mode[mode][0], per_mode[mode][2], mode)
     x0 = np.clip(best[1], lower + 1e-9, upper - 1e-9)
     if problem.warm_start and mode != "preroll":  # whole-run: the refinement's warm start
@@ -593,9 +631,10 @@ def fit_backlash(sig: Signals, joint: str, base: Hypothesis | None = None) -> Fi
     heavy = ROTOR_FRACTION * inertia
     if heavy > ROTOR_SPREAD * ROTOR_GUESS and info["mse"] > HEAVY_RETRY * problem.nominal_mse:
         # the light rotor replays the fit windows poorly: start again from a heavy one, with a
-        # line search on the rotor, and keep whichever replays them better
+        # line search on the rotor (in the light solve's mode and the heavy grid's), and keep
+        # whichever replays them better
         grid = [np.log([w, r]) for r in (ROTOR_GUESS, heavy) for w in WIDTH_GRID]
-        x2, mode2, info2 = _solve(problem, grid, lower, upper, second=1)
+        x2, mode2, info2 = _solve(problem, grid, lower, upper, second=1, prior_mode=mode)
         if info2["mse"] < info["mse"]:
             x, mode, info = x2, mode2, info2
     return _finish(problem, Candidate("backlash", joint), ("width", "rotor"), x, mode, info)

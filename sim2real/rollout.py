@@ -4,6 +4,12 @@ From the low-passed measured state at the start of each window, the hypothesis' 
 plant is stepped ``horizon`` samples with the recorded commands (delayed by the
 hypothesis' per-joint shift) and its encoder readings (plus the hypothesis' bias) are
 compared with the low-passed measurements. No feedback: the recorded ``u`` is the input.
+
+A plant without effect runtimes (every hypothesis the diagnosis fits: its effects edit the
+model; delays and offsets act on the inputs and readings here) replays all windows in one
+``mujoco.rollout`` call, MuJoCo's C loop on one thread; the per-step Python loop is kept for
+plants whose effects act every step, and as the reference (the two agree to 1e-12,
+``tests/test_sim2real_rollout.py``; ``simgap sim2real-bench`` times both).
 """
 
 from __future__ import annotations
@@ -13,6 +19,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import mujoco
+import mujoco.rollout
 import numpy as np
 
 from simgap.models.effects import Effect, Plant
@@ -106,6 +113,32 @@ def window_starts(sig: Signals, mask: np.ndarray, horizon: int) -> np.ndarray:
     return np.array(starts, int)
 
 
+#: Compiled plants of the last few hypotheses: ``(id(robot), effects, dt) -> (robot, plant)``.
+_PLANTS: dict[tuple[int, tuple[Effect, ...], float], tuple[Robot, Plant]] = {}
+PLANT_CACHE = 8
+
+
+def cached_plant(robot: Robot, effects: tuple[Effect, ...], dt: float) -> Plant:
+    """A compiled :class:`Plant` of ``robot`` with ``effects`` for runs sampled every ``dt`` s.
+
+    Reused while it is recent: a fit replays one hypothesis several times (an observer,
+    then the windows), compiled once. Per ``dt``, as :func:`substeps` sets the model's
+    timestep from it. Callers reset the data they step.
+    """
+    try:
+        key = (id(robot), tuple(effects), float(dt))
+        hit = _PLANTS.get(key)
+    except TypeError:  # an effect with unhashable fields
+        return Plant(robot, effects)
+    if hit is not None and hit[0] is robot:
+        return hit[1]
+    plant = Plant(robot, effects)
+    if len(_PLANTS) >= PLANT_CACHE:
+        _PLANTS.pop(next(iter(_PLANTS)))
+    _PLANTS[key] = (robot, plant)
+    return plant
+
+
 def rollout_errors(sig: Signals, hyp: Hypothesis, starts: np.ndarray,
                    horizon: int, with_ee: bool = False) -> np.ndarray:
     """Prediction errors ``(W, horizon, n)`` of ``hyp`` (rad or m), window by window.
@@ -120,8 +153,7 @@ def rollout_errors(sig: Signals, hyp: Hypothesis, starts: np.ndarray,
             as three more columns: ``(W, horizon, n + 3)``.
 
     """
-    robot = hyp.robot or sig.nominal.robot
-    plant = Plant(robot, hyp.effects)
+    plant = cached_plant(hyp.robot or sig.nominal.robot, hyp.effects, sig.dt)
     n = sig.n
     n_sub = substeps(plant.model, sig.dt)
     u_all = shifted_inputs(sig.dataset.u, hyp.shift)
@@ -132,8 +164,12 @@ def rollout_errors(sig: Signals, hyp: Hypothesis, starts: np.ndarray,
     qidx = plant.qpos_idx
     rng = np.random.default_rng(0)
     with quiet_mujoco():
-        _replay(plant, starts, horizon, u_all, bias, qf, qdf, qidx, n_sub, rng, out, hyp.hidden,
-                ee)
+        if plant.runtimes:  # effects that act on the commands or the forces every step
+            _replay(plant, starts, horizon, u_all, bias, qf, qdf, qidx, n_sub, rng, out,
+                    hyp.hidden, ee)
+        else:
+            _replay_batched(plant, starts, horizon, u_all, bias, qf, qdf, n_sub, out,
+                            hyp.hidden, ee)
     return out
 
 
@@ -179,6 +215,80 @@ def _replay(plant: Plant, starts: np.ndarray, horizon: int, u_all: np.ndarray, b
                 out[w, k, n:] = ee_xpos - ee[s + k + 1]
         if not np.isfinite(out[w]).all() or np.abs(out[w]).max() > DIVERGED:
             out[w] = np.clip(np.nan_to_num(out[w], nan=DIVERGED), -DIVERGED, DIVERGED)
+
+
+def start_states(plant: Plant, rows: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                 hidden: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """MuJoCo full-physics states ``(len(rows), nstate)``: the controlled joints at ``q, qd``.
+
+    The unmeasured joints (a link side, a PCD) at ``hidden``'s state of the same rows, else
+    where :meth:`Plant.set_state` puts them (on their motor).
+    """
+    m, data = plant.model, plant.data
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    out = np.zeros((len(rows), mujoco.mj_stateSize(m, spec)))
+    free_q = np.setdiff1d(np.arange(m.nq), plant.qpos_idx)
+    free_v = np.setdiff1d(np.arange(m.nv), plant.qvel_idx)
+    for w, s in enumerate(rows):
+        mujoco.mj_resetData(m, data)
+        plant.set_state(q[w], qd[w])
+        if hidden is not None:  # after set_state: it would centre a backlash's link side
+            data.qpos[free_q] = hidden[0][s, free_q]
+            data.qvel[free_v] = hidden[1][s, free_v]
+        mujoco.mj_getState(m, data, out[w], spec)
+    return out
+
+
+#: One single-threaded ``mujoco.rollout`` runner, reused (its creation is not free).
+_ROLLOUT: mujoco.rollout.Rollout | None = None
+
+
+def batched_rollout(plant: Plant, x0: np.ndarray, ctrl: np.ndarray, n_sub: int,
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Open-loop rollouts in MuJoCo's C loop, one thread; ``(qpos, qvel)`` per sample.
+
+    ``x0``: full-physics start states (B, nstate) (see :func:`start_states`); ``ctrl``:
+    commands per sample (B, T, nu), each held for ``n_sub`` physics steps. Returns the states
+    after each sample, (B, T, nq) and (B, T, nv). Only for plants without runtimes (effects
+    that act on the commands or forces every step), which the C loop would not call.
+    """
+    global _ROLLOUT
+    if plant.runtimes:
+        raise ValueError("a plant with effect runtimes cannot be rolled out in batch")
+    if _ROLLOUT is None:
+        _ROLLOUT = mujoco.rollout.Rollout(nthread=0)
+    m = plant.model
+    if n_sub > 1:
+        ctrl = np.repeat(ctrl, n_sub, axis=1)
+    state, _ = _ROLLOUT.rollout(m, plant.data, x0, ctrl)
+    state = state[:, n_sub - 1::n_sub]
+    return state[:, :, 1:1 + m.nq], state[:, :, 1 + m.nq:1 + m.nq + m.nv]
+
+
+def _replay_batched(plant: Plant, starts: np.ndarray, horizon: int, u_all: np.ndarray,
+                    bias: np.ndarray, qf: np.ndarray, qdf: np.ndarray, n_sub: int,
+                    out: np.ndarray, hidden: tuple[np.ndarray, np.ndarray] | None = None,
+                    ee: np.ndarray | None = None) -> None:
+    """:func:`_replay` for a plant without runtimes, every window in one batched rollout."""
+    n = plant.qpos_idx.size
+    if len(starts) == 0:
+        return
+    starts = np.asarray(starts, int)
+    rows = starts[:, None] + np.arange(horizon)[None, :]
+    x0 = start_states(plant, starts, qf[starts] - bias, qdf[starts], hidden)
+    qpos, _ = batched_rollout(plant, x0, u_all[rows], n_sub)
+    out[:, :, :n] = qpos[:, :, plant.qpos_idx] + bias - qf[rows + 1]
+    if ee is not None:
+        m, data = plant.model, plant.data
+        ee_xpos = data.xpos[m.body("ee").id]
+        for w in range(len(starts)):
+            for k in range(horizon):
+                data.qpos[:] = qpos[w, k]
+                mujoco.mj_kinematics(m, data)
+                out[w, k, n:] = ee_xpos - ee[rows[w, k] + 1]
+    bad = ~np.isfinite(out).all(axis=(1, 2)) | (np.abs(np.nan_to_num(out, nan=DIVERGED))
+                                                .max(axis=(1, 2)) > DIVERGED)
+    out[bad] = np.clip(np.nan_to_num(out[bad], nan=DIVERGED), -DIVERGED, DIVERGED)
 
 
 def metric_gap(sig: Signals, hyp: Hypothesis, starts: np.ndarray, horizon: int) -> float:

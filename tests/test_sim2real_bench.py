@@ -21,3 +21,13 @@ def test_bench_writes_both_ways_per_spring(tmp_path):
 def test_bench_rejects_no_repetitions(tmp_path):
     with pytest.raises(ValueError, match="reps must be >= 1"):
         bench.run_bench(tmp_path, reps=0)
+
+
+def test_replay_bench_times_both_ways_and_they_agree(tmp_path):
+    line = bench.run_replay_bench(tmp_path, reps=1, seconds=4.0)
+    rows = list(csv.DictReader(open(tmp_path / "sim2real_replay.csv")))
+    assert sorted(r["way"] for r in rows) == ["batched", "python"]
+    assert all(float(r["cpu_s"]) > 0 for r in rows)
+    diff = float(line.rsplit("difference ", 1)[1].split()[0])
+    assert diff <= 1e-12
+    assert "simgap sim2real-bench" in (tmp_path / "sim2real_replay.md").read_text()

@@ -13,7 +13,7 @@ from simgap.sim2real.independent import (
     generate,
     nominal,
 )
-from simgap.sim2real.independent_check import read_rows, run_independent, score
+from simgap.sim2real.independent_check import read_rows, run_independent, score, summarise
 
 _case = make_case
 
@@ -162,3 +162,14 @@ def test_resume_skips_done_cases(tmp_path):
     assert calls == [0, 1, 2, 3, 4]
     assert [r["case"] for r in read_rows(tmp_path / "independent.csv", 7, 20.0)] == list(range(5))
     assert "sensor_bias" in text and (tmp_path / "independent.md").exists()
+
+
+def test_summary_scales_cpu_to_the_budget_unit():
+    """CPU is also reported per 10 000 samples (20 s at 500 Hz): 2 s on a 250 Hz run of 20 s
+    (5000 samples) counts 4 s, 6 s on a 1 kHz run counts 3 s."""
+    run = _fake_runner([])
+    rows = [run(0, 0, 20.0, None), run(1, 0, 20.0, None)]
+    rows[0]["cpu_s"], rows[1]["cpu_s"], rows[1]["rate"] = 2.0, 6.0, 1000.0
+    text = summarise(rows)
+    assert "median 4.0 s, max 6.0 s;" in text
+    assert "median 3.5 s, max 4.0 s" in text
