@@ -262,6 +262,7 @@ def batched_rollout(plant: Plant, x0: np.ndarray, ctrl: np.ndarray, n_sub: int,
         ctrl = np.repeat(ctrl, n_sub, axis=1)
     state, _ = _ROLLOUT.rollout(m, plant.data, x0, ctrl)
     state = state[:, n_sub - 1::n_sub]
+    # a full-physics state is time, qpos, qvel, ... (mjtState's bit order)
     return state[:, :, 1:1 + m.nq], state[:, :, 1 + m.nq:1 + m.nq + m.nv]
 
 
