@@ -66,6 +66,7 @@ from simgap.sim2real.rollout import (
     quiet_mujoco,
     rollout_errors,
     shifted_inputs,
+    split_state,
     substeps,
     window_starts,
 )
@@ -183,11 +184,10 @@ def observe(plant: Plant, sig: Signals, gain: float = OBSERVER_GAIN,
     qi, vi = plant.qpos_idx, plant.qvel_idx
     n_sub = substeps(m, sig.dt)
     qpos, qvel = np.zeros((ds.n_samples, m.nq)), np.zeros((ds.n_samples, m.nv))
-    # The pull onto the measurements as one dense update of the whole state (gain 0 off the
-    # controlled joints: the same arithmetic on them, an exact no-op elsewhere), on views
-    # held across the loop: the loop runs once per sample, its overhead was most of a fit.
-    # pos <- keep * pos + pull[i]: keep = 1 - gain and pull = gain * measured on the
-    # controlled joints, keep = 1 and pull = 0 (an exact no-op) elsewhere
+    # The pull onto the measurements as two in-place updates of the whole state, on views held
+    # across the loop (it runs once per sample): pos <- keep * pos + pull[i], keep = 1 - gain
+    # and pull = gain * measured on the controlled joints, keep = 1 and pull = 0 (an exact
+    # no-op) elsewhere.
     pull_q, pull_v = np.zeros_like(qpos), np.zeros_like(qvel)
     pull_q[:, qi], pull_v[:, vi] = gain * q_meas, gain * ds.qd
     keep_q, keep_v = np.ones(m.nq), np.ones(m.nv)
@@ -324,7 +324,7 @@ def link_states(sig: Signals, plant: Plant, joint: str, starts: np.ndarray, mode
                 _equilibrium(plant, s, *cand)
             mujoco.mj_getState(m, d, x0[w, c], spec)
     err = np.zeros((len(starts), len(cands)))
-    end_q, end_v = x0[:, :, 1:1 + m.nq].copy(), x0[:, :, 1 + m.nq:1 + m.nq + m.nv].copy()
+    end_q, end_v = (a.copy() for a in split_state(m, x0))
     lengths = starts - first
     with quiet_mujoco():
         for n_pre in np.unique(lengths[lengths > 0]):

@@ -261,9 +261,16 @@ def batched_rollout(plant: Plant, x0: np.ndarray, ctrl: np.ndarray, n_sub: int,
     if n_sub > 1:
         ctrl = np.repeat(ctrl, n_sub, axis=1)
     state, _ = _ROLLOUT.rollout(m, plant.data, x0, ctrl)
-    state = state[:, n_sub - 1::n_sub]
-    # a full-physics state is time, qpos, qvel, ... (mjtState's bit order)
-    return state[:, :, 1:1 + m.nq], state[:, :, 1 + m.nq:1 + m.nq + m.nv]
+    return split_state(m, state[:, n_sub - 1::n_sub])
+
+
+def split_state(model: mujoco.MjModel, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Views ``(qpos, qvel)`` of full-physics states (``mjSTATE_FULLPHYSICS``, last axis).
+
+    Such a state is time, qpos, qvel, ... (``mjtState``'s bit order).
+    """
+    nq, nv = model.nq, model.nv
+    return states[..., 1:1 + nq], states[..., 1 + nq:1 + nq + nv]
 
 
 def _replay_batched(plant: Plant, starts: np.ndarray, horizon: int, u_all: np.ndarray,
