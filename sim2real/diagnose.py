@@ -20,7 +20,9 @@
 3. How far: ``gap_before``/``gap_after``/``shrink`` on the held-out blocks (joint and,
    with ``ee``, end-effector prediction error), and the same for the best two-effect model
    found by forward selection (:func:`_second_effect`) when a second effect is significant
-   (a motor-side second effect is fitted by simulation on top of the first).
+   (a motor-side second effect is fitted by simulation on top of the first). A spring
+   that replays poorly, or one fitted where nothing is named, is refitted on top of the
+   residual-domain effect it may have absorbed (:func:`_spring_pair`).
 """
 
 from __future__ import annotations
@@ -48,7 +50,7 @@ from simgap.sim2real.fit import (
     rattle_index,
     rattling,
 )
-from simgap.sim2real.motor_side import fit_joint_elasticity
+from simgap.sim2real.motor_side import elastic_hypothesis, fit_joint_elasticity
 from simgap.sim2real.rollout import HORIZON, Hypothesis, metric_gap, quiet_mujoco, window_starts
 from simgap.sim2real.signals import Signals, ee_explained, prepare, residual_noise_floor
 from simgap.sim2real.where import localise
@@ -99,6 +101,18 @@ PAIR_MIN_T = 3.0
 PAIR_MIN_EXCESS = 1.0
 PAIR_GAIN = 0.9
 SECOND_EFFECT_GAIN = 0.75
+#: A spring that shrinks the gap by less than this (or one fitted where nothing is named)
+#: is refitted on top of the ``SPRING_PAIR_FITS`` best residual-domain candidates for what it
+#: leaves (:func:`_spring_pair`).
+SPRING_PAIR_BELOW = 0.5
+SPRING_PAIR_FITS = 2
+#: ... and only those that leave at most this share of the held-out residual on the other
+#: joints (penalised score: a second effect must show there; each refit costs seconds).
+SPRING_PAIR_RESIDUAL = 0.95
+#: ... of the kinds that change the load a spring deflects under (in sim2real-independent
+#: case 33 two delays fitted with the spring's joint left out replayed 1.2 and 5.6 times
+#: worse than the nominal model, and their refits found nothing).
+SPRING_PAIR_EFFECTS = ("payload", "sensor_bias")
 #: A bias is seen on ``ee`` when it leaves at most ``EE_MAX_RATIO`` of the held-out kinematic
 #: residual and removes ``EE_MIN_EXCESS`` times its noise floor.
 EE_MAX_RATIO = 0.5
@@ -523,6 +537,32 @@ def _diagnose(ds: Dataset, robot: Robot | None, two_effects: bool) -> dict[str, 
                 "effects": [_entry(f1, best_score), _entry(f2, g2 / gap_before)],
                 "gap_after": g2, "shrink": 1.0 - g2 / gap_before,
             }
+    spring = next(((f, g) for f, _, g in scored if f.candidate.effect == "joint_elasticity"),
+                  None)
+    if (two_effects and spring is not None and "two_effect" not in out
+            and (not named or (best is spring[0] and shrink < SPRING_PAIR_BELOW))):
+        pair, search = _spring_pair(sig, spring[0], spring[1], test_starts, horizon, rattler)
+        out["two_effect_search"] = out.get("two_effect_search", []) + search
+        if pair is not None:
+            f1, f2, g2, alone = pair
+            if not named:
+                # the pair explains what neither fit alone did: the single finding is the
+                # one of the two that replays better on its own
+                one, one_gap = (f2, alone) if alone < spring[1] else spring
+                named = True
+                out.update(effect=one.candidate.effect, location=one.candidate.location,
+                           parameters=one.parameters, identifiable=one.identifiable,
+                           gap_after=one_gap, shrink=1.0 - one_gap / gap_before,
+                           notes=list(one.notes) + out["notes"])
+                out["notes"].append(
+                    f"named as one of a pair: alone it shrinks the held-out gap by "
+                    f"{1.0 - one_gap / gap_before:.1%}, with joint_elasticity:"
+                    f"{f1.candidate.location} fitted on top of {f2.candidate.effect}:"
+                    f"{f2.candidate.location} by {1.0 - g2 / gap_before:.1%}")
+            out["two_effect"] = {
+                "effects": [_entry(f1, g2 / gap_before), _entry(f2, alone / gap_before)],
+                "gap_after": g2, "shrink": 1.0 - g2 / gap_before,
+            }
     if named and best.candidate.effect == "link_elasticity":
         out["link_elasticity_pcds"] = _pcd_table(sig, pcd_fits, test_starts, horizon,
                                                  gap_before)
@@ -564,6 +604,85 @@ def _pcd_table(sig: Signals, pcd_fits: dict[int, elastic.PcdFit], starts: np.nda
     return rows
 
 
+def _residual_seconds(sig: Signals, first: Fit, rattler: str | None,
+                      ) -> tuple[list[tuple[Fit, float]], list[int], np.ndarray]:
+    """Every residual-domain candidate fitted to what ``first`` leaves, best first.
+
+    A motor-side first effect has no residual-domain model: its joint's residual is left
+    out of the fits (zero weight) and of the ranking, as a rattling joint's is.
+
+    Returns:
+        ``([(fit, held-out residual ratio on the kept joints)], kept joints, target)``.
+
+    """
+    motor = first.candidate.effect in MOTOR_SIDE
+    skip = {rattler} | ({first.candidate.location} if motor else set())
+    cols = [j for j, n in enumerate(sig.nominal.robot.joint_names) if n not in skip]
+    fit_sig = sig
+    if motor:
+        masked = np.array([n in skip for n in sig.nominal.robot.joint_names])
+        fit_sig = dataclasses.replace(sig, scale=np.where(masked, np.inf, sig.scale))
+    same = (first.candidate.effect, first.candidate.location)
+    base = first.yhat if first.yhat is not None else np.zeros_like(sig.ef)
+    target = sig.ef - base
+    tried = []
+    for cand in enumerate_candidates(sig):
+        if cand.effect == "backlash" or (cand.effect, cand.location) == same:
+            continue
+        if first.candidate.location == "all" and cand.effect == first.candidate.effect:
+            continue
+        if cand.location == "all" and cand.effect == first.candidate.effect:
+            continue
+        f = fit_candidate(fit_sig, cand, target)
+        r = _id_ratio(sig, target, f.yhat, cols) if cols else 1.0
+        tried.append((f, r))
+    tried.sort(key=lambda p: p[1] * (1 + PENALTY * p[0].n_params))
+    return tried, cols, target
+
+
+def _spring_pair(sig: Signals, spring: Fit, spring_gap: float, starts: np.ndarray,
+                 horizon: int, rattler: str | None,
+                 ) -> tuple[tuple[Fit, Fit, float, float] | None, list[dict[str, Any]]]:
+    """A spring refitted on top of the second effect it may have absorbed.
+
+    A payload's gravity load deflects a transmission as a stiffer or softer spring would,
+    so a spring fitted alone can take the payload's share and replay neither well
+    (sim2real-check cases 10, 74). The residual-domain candidates are fitted with the
+    spring's joint left out (:func:`_residual_seconds`); on each of the
+    :data:`SPRING_PAIR_FITS` best payloads or offsets (:data:`SPRING_PAIR_EFFECTS`; that
+    score under :data:`SPRING_PAIR_RESIDUAL`) the spring is fitted again by simulation, its
+    line searches in the first fit's mode and the grid's.
+    A pair is kept when it replays under :data:`SECOND_EFFECT_GAIN` of the spring's gap and
+    of the second's own, and under :data:`PAIR_GAIN` of the refitted spring's without the
+    second (the bar of a residual-domain second effect).
+
+    Returns:
+        ``((spring refitted, second, pair gap, second's own gap) or None, the search log)``.
+
+    """
+    joint = spring.candidate.location
+    tried, _, _ = _residual_seconds(sig, spring, rattler)
+    tried = [(f, r) for f, r in tried if f.candidate.effect in SPRING_PAIR_EFFECTS]
+    best: tuple[Fit, Fit, float, float] | None = None
+    log: list[dict[str, Any]] = []
+    for f2, ratio in tried[:SPRING_PAIR_FITS]:
+        if ratio * (1 + PENALTY * f2.n_params) > SPRING_PAIR_RESIDUAL:
+            break  # (sorted by that score) nothing left for a second effect to explain
+        alone = _replay_gap(sig, f2.hypothesis, starts, horizon)
+        f1 = fit_joint_elasticity(sig, joint, f2.hypothesis, prior_mode=spring.mode)
+        g = _replay_gap(sig, f1.hypothesis, starts, horizon)
+        # the refitted spring without the second: a better spring alone is no pair
+        bare = _replay_gap(sig, elastic_hypothesis(sig, joint, f1.parameters, f1.mode),
+                           starts, horizon)
+        log.append({"effect": f2.candidate.effect, "location": f2.candidate.location,
+                    "under": f"joint_elasticity:{joint}", "alone_gap": alone, "gap_after": g,
+                    "spring": f1.parameters, "mode": f1.mode, "spring_alone_gap": bare})
+        if (g < SECOND_EFFECT_GAIN * min(spring_gap, alone) and g < PAIR_GAIN * bare
+                and (best is None or g < best[2])):
+            best = (f1, f2, g, alone)
+    return best, log
+
+
 def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[Fit, float]],
                    starts: np.ndarray, horizon: int, elastic_fit: Fit | None = None,
                    rattler: str | None = None, free: frozenset[str] = frozenset(),
@@ -592,29 +711,7 @@ def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[
 
     """
     motor = first.candidate.effect in MOTOR_SIDE
-    # A motor-side first effect has no residual-domain model: its joint's residual is left
-    # out of the second's fits (zero weight) and tests, as a rattling joint's is.
-    skip = {rattler} | ({first.candidate.location} if motor else set())
-    cols = [j for j, n in enumerate(sig.nominal.robot.joint_names) if n not in skip]
-    fit_sig = sig
-    if motor:
-        masked = np.array([n in skip for n in sig.nominal.robot.joint_names])
-        fit_sig = dataclasses.replace(sig, scale=np.where(masked, np.inf, sig.scale))
-    same = (first.candidate.effect, first.candidate.location)
-    base = first.yhat if first.yhat is not None else np.zeros_like(sig.ef)
-    target = sig.ef - base
-    tried = []
-    for cand in enumerate_candidates(sig):
-        if cand.effect == "backlash" or (cand.effect, cand.location) == same:
-            continue
-        if first.candidate.location == "all" and cand.effect == first.candidate.effect:
-            continue
-        if cand.location == "all" and cand.effect == first.candidate.effect:
-            continue
-        f = fit_candidate(fit_sig, cand, target)
-        r = _id_ratio(sig, target, f.yhat, cols) if cols else 1.0
-        tried.append((f, r))
-    tried.sort(key=lambda p: p[1] * (1 + PENALTY * p[0].n_params))
+    tried, cols, target = _residual_seconds(sig, first, rattler)
     shortlist = [f for f, _ in tried[:PAIR_SHORTLIST]]
     if not motor:
         shortlist += [f for f, _ in tried[PAIR_SHORTLIST:] if _ee_significant(sig, f, first)[0]

@@ -57,6 +57,7 @@ class Fit:
             (backlash: not a residual-domain model).
         hypothesis: the plant to replay it.
         effect: the effect object (location and parameters), for the report.
+        mode: a motor-side fit's link-side start mode (:data:`motor_side.MODES`).
 
     """
 
@@ -68,6 +69,7 @@ class Fit:
     hypothesis: Hypothesis
     effect: Effect
     notes: list[str] = field(default_factory=list)
+    mode: str | None = None
 
 
 def _lsq(x: np.ndarray, y: np.ndarray, w: np.ndarray, nonneg: bool) -> tuple[np.ndarray, float]:

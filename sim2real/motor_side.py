@@ -103,10 +103,10 @@ ROTOR_SPREAD = 3.0
 #: nominal model's mean squared error on the fit windows (a play it fits, as in every
 #: sim2real-check case, costs nothing more).
 HEAVY_RETRY = 0.5
-#: Joint elasticity grid: natural frequencies of the link on the spring (Hz), damping ratio
+#: Joint elasticity grid: natural frequencies of the link on the spring (Hz), damping ratios
 #: and rotor as a fraction of the link's inertia.
 ELASTIC_FREQS = tuple(np.geomspace(2.0, 80.0, 9))
-ELASTIC_ZETA = 0.05
+ELASTIC_ZETAS = (0.05,)
 ELASTIC_ROTOR_FRACTIONS = (0.02, 0.15)
 #: Line search on the first parameter (log tolerance, iterations), then function
 #: evaluations of the ``least_squares`` refinement (each replays every fit window).
@@ -583,7 +583,7 @@ def _finish(problem: _Problem, cand: Candidate, names: Sequence[str], x: np.ndar
     values = {k: float(getattr(hyp.effects[-1], k)) for k in names}
     pinned = problem.pinned(hyp.effects[-1])
     ident.update({k: False for k in pinned})
-    fit = Fit(cand, values, ident, len(names), None, hyp, hyp.effects[-1])
+    fit = Fit(cand, values, ident, len(names), None, hyp, hyp.effects[-1], mode=mode)
     fit.notes.append(
         f"{cand.effect} on {cand.location}: the encoder reads the motor side; the link side "
         f"starts each replay window from a {mode} estimate (see sim2real/motor_side.py)"
@@ -695,12 +695,14 @@ def true_problem(sig: Signals, eff: Backlash | JointElasticity,
 
 
 def fit_joint_elasticity(sig: Signals, joint: str, base: Hypothesis | None = None,
-                         warm_start: bool = True) -> Fit:
+                         warm_start: bool = True, prior_mode: str | None = None) -> Fit:
     """Transmission compliance on ``joint``: ``stiffness``, ``damping``, ``rotor`` (see module).
 
     With ``base`` (a first effect's hypothesis), the spring is fitted on top of it and the
     fit's hypothesis replays both. ``warm_start=False`` runs every evaluation's observer
-    over the whole run (the reference of ``simgap sim2real-bench``).
+    over the whole run (the reference of ``simgap sim2real-bench``). ``prior_mode`` (an
+    earlier fit's mode on the same joint): the line searches run only in it and in the
+    one the grid favours (see :func:`_solve`).
     """
     problem = _elastic_problem(sig, joint, base, warm_start)
     inertia = _link_inertia(sig, joint)
@@ -708,15 +710,27 @@ def fit_joint_elasticity(sig: Signals, joint: str, base: Hypothesis | None = Non
     for f in ELASTIC_FREQS:
         for rotor in np.asarray(ELASTIC_ROTOR_FRACTIONS) * inertia:
             k = inertia * (2 * np.pi * f) ** 2
-            b = 2 * ELASTIC_ZETA * np.sqrt(k * inertia * rotor / (inertia + rotor))
-            grid.append(np.log([k, b, rotor]))
+            for zeta in ELASTIC_ZETAS:
+                b = 2 * zeta * np.sqrt(k * inertia * rotor / (inertia + rotor))
+                grid.append(np.log([k, b, rotor]))
     k_lo = inertia * (2 * np.pi * ELASTIC_FREQS[0] / 2) ** 2
     k_hi = inertia * (2 * np.pi * ELASTIC_FREQS[-1] * 2) ** 2
     lower = np.log([k_lo, 1e-6 * np.sqrt(k_lo * inertia), 1e-3 * inertia])
     upper = np.log([k_hi, 10 * np.sqrt(k_hi * inertia), 10 * inertia])
-    x, mode, info = _solve(problem, grid, lower, upper)
+    x, mode, info = _solve(problem, grid, lower, upper, prior_mode=prior_mode)
     names = ("stiffness", "damping", "rotor")
     return _finish(problem, Candidate("joint_elasticity", joint), names, x, mode, info)
+
+
+def elastic_hypothesis(sig: Signals, joint: str, parameters: dict[str, float],
+                       mode: str) -> Hypothesis:
+    """A joint elasticity of ``parameters`` alone on ``joint``, started in ``mode``.
+
+    (A spring fitted on top of another effect, replayed without it.)
+    """
+    problem = _elastic_problem(sig, joint)
+    x = np.log([parameters[k] for k in ("stiffness", "damping", "rotor")])
+    return problem.hypothesis(x, mode, _all_starts(sig, problem.horizon))
 
 
 def replay_gap(sig: Signals, fit: Fit, held_out: bool = True) -> float:

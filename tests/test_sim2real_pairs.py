@@ -3,17 +3,30 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib
 
 import numpy as np
 import pytest
 
 import simgap
+from simgap.models.effects import JointElasticity
 from simgap.sim2real.candidates import Candidate
-from simgap.sim2real.diagnose import BIAS_MIN_T, delay_location, diagnose, drop_test
+from simgap.sim2real.diagnose import (
+    BIAS_MIN_T,
+    SPRING_PAIR_BELOW,
+    SPRING_PAIR_FITS,
+    delay_location,
+    diagnose,
+    drop_test,
+)
 from simgap.sim2real.dynamics import NominalModel
-from simgap.sim2real.fit import fit_candidate
+from simgap.sim2real.fit import Fit, fit_candidate
 from simgap.sim2real.recorder import record
+from simgap.sim2real.rollout import HORIZON, Hypothesis, window_starts
 from simgap.sim2real.signals import prepare
+
+# ``simgap.sim2real.diagnose`` the attribute is the function; the module, for monkeypatching
+diagnose_module = importlib.import_module("simgap.sim2real.diagnose")
 
 NOISE = {"noise_q": 1e-4, "noise_qd": 1e-3}
 SECONDS = 8.0
@@ -146,3 +159,36 @@ def test_wrist_offset_after_a_payload_is_found_by_its_block_consistency(arm6) ->
     entry = next(e for e in out["two_effect_search"]
                  if (e["effect"], e["location"]) == ("sensor_bias", "q5"))
     assert abs(entry["block_t"]) >= BIAS_MIN_T
+
+
+def test_spring_is_refitted_on_top_of_the_payload_it_absorbed(arm6) -> None:
+    """A q2 spring fitted alone takes a link3 payload's load; refitted on top of it, both.
+
+    (sim2real-check case 10's run: on shorter runs a stiffer spring alone does as well.)
+    """
+    ds = record(arm6, ("joint_elasticity:q2:stiffness=1.827e+05,damping=238.8,rotor=5.192",
+                       "payload:link3:mass=1.12"), seconds=20.0, seed=1070467336, **NOISE)
+    out = diagnose(ds)
+    assert (out["effect"], out["location"]) == ("joint_elasticity", "q2")
+    assert out["shrink"] < SPRING_PAIR_BELOW  # the spring alone replays poorly ...
+    found = [(e["effect"], e["location"]) for e in out["two_effect"]["effects"]]
+    assert found == [("joint_elasticity", "q2"), ("payload", "link3")]
+    assert out["two_effect"]["shrink"] > 0.7  # ... and the pair well
+    refits = [e for e in out["two_effect_search"] if e.get("under") == "joint_elasticity:q2"]
+    assert len(refits) == SPRING_PAIR_FITS
+
+
+def test_spring_pair_refits_nothing_where_the_other_joints_are_clean(arm6, monkeypatch) -> None:
+    """With no residual left off the spring's joint, no spring is refitted (seconds each)."""
+    sig = prepare(record(arm6, (), seconds=SECONDS, seed=4, **NOISE), NominalModel(arm6))
+    spring = Fit(Candidate("joint_elasticity", "q3"), {}, {}, 3, None, Hypothesis(),
+                 JointElasticity(location="q3"))
+
+    def refit(*args, **kwargs):
+        raise AssertionError("a spring was refitted on a clean run")
+
+    monkeypatch.setattr(diagnose_module, "fit_joint_elasticity", refit)
+    starts = window_starts(sig, sig.test, int(round(HORIZON / sig.dt)))
+    pair, log = diagnose_module._spring_pair(sig, spring, 1.0, starts,
+                                             int(round(HORIZON / sig.dt)), None)
+    assert pair is None and log == []
