@@ -50,7 +50,7 @@ from simgap.sim2real.fit import (
     rattle_index,
     rattling,
 )
-from simgap.sim2real.motor_side import elastic_hypothesis, fit_joint_elasticity
+from simgap.sim2real.motor_side import fit_joint_elasticity, true_problem
 from simgap.sim2real.rollout import HORIZON, Hypothesis, metric_gap, quiet_mujoco, window_starts
 from simgap.sim2real.signals import Signals, ee_explained, prepare, residual_noise_floor
 from simgap.sim2real.where import localise
@@ -672,7 +672,7 @@ def _spring_pair(sig: Signals, spring: Fit, spring_gap: float, starts: np.ndarra
         f1 = fit_joint_elasticity(sig, joint, f2.hypothesis, prior_mode=spring.mode)
         g = _replay_gap(sig, f1.hypothesis, starts, horizon)
         # the refitted spring without the second: a better spring alone is no pair
-        bare = _replay_gap(sig, elastic_hypothesis(sig, joint, f1.parameters, f1.mode),
+        bare = _replay_gap(sig, true_problem(sig, f1.effect).true_hypothesis(f1.mode),
                            starts, horizon)
         log.append({"effect": f2.candidate.effect, "location": f2.candidate.location,
                     "under": f"joint_elasticity:{joint}", "alone_gap": alone, "gap_after": g,

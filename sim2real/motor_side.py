@@ -680,7 +680,8 @@ def true_problem(sig: Signals, eff: Backlash | JointElasticity,
     """The fit problem of ``eff``'s kind and joint, ``true_x`` set to its own parameters.
 
     For a benchmark's yardstick (:mod:`simgap.sim2real.truth_replay`): the true effect
-    (on top of ``base``'s), replayed with the link-side estimates the fit would use.
+    (on top of ``base``'s), replayed with the link-side estimates the fit would use. Also
+    any known effect's replay: a spring fitted on top of another effect, without it.
     """
     if isinstance(eff, Backlash):
         problem = _backlash_problem(sig, eff.location, base)
@@ -720,17 +721,6 @@ def fit_joint_elasticity(sig: Signals, joint: str, base: Hypothesis | None = Non
     x, mode, info = _solve(problem, grid, lower, upper, prior_mode=prior_mode)
     names = ("stiffness", "damping", "rotor")
     return _finish(problem, Candidate("joint_elasticity", joint), names, x, mode, info)
-
-
-def elastic_hypothesis(sig: Signals, joint: str, parameters: dict[str, float],
-                       mode: str) -> Hypothesis:
-    """A joint elasticity of ``parameters`` alone on ``joint``, started in ``mode``.
-
-    (A spring fitted on top of another effect, replayed without it.)
-    """
-    problem = _elastic_problem(sig, joint)
-    x = np.log([parameters[k] for k in ("stiffness", "damping", "rotor")])
-    return problem.hypothesis(x, mode, _all_starts(sig, problem.horizon))
 
 
 def replay_gap(sig: Signals, fit: Fit, held_out: bool = True) -> float:
