@@ -54,6 +54,10 @@ EQUIVALENT = {"link6": "ee"}
 #: implementation, :mod:`simgap.sim2real.truth_replay`) shrinks the held-out gap by this much:
 #: the diagnosis' own bar for naming an effect on its replay.
 DETECTABLE = 0.15
+#: ... and "observable" when that replay moves the held-out gap at all: by more than this
+#: share of it (round-off). An encoder offset on arm6's q6 moves neither M(q), gravity nor
+#: the ``ee`` origin: its true replay equals the nominal one to 1e-14.
+OBSERVABLE = 1e-9
 #: The parameters CONTRACTS section 5 names per effect: the ones scored (the plant's other
 #: settings, such as a backlash's rotor inertia, are fixed in the benchmark).
 SECTION5_PARAMETERS = {
@@ -153,11 +157,14 @@ def run_case(case: int, seed: int, seconds: float) -> dict[str, Any]:
     cpu = time.process_time() - t0
     truth = truth_shrink(ds, effects)
     detectable = None if truth is None else bool(truth >= DETECTABLE)
+    observable = None if truth is None or not effects else bool(abs(truth) > OBSERVABLE)
     if len(effects) == 2 and truth is not None:
         # each effect of a pair must shrink what the other leaves by DETECTABLE
         alone = [truth_shrink(ds, [e]) for e in effects]
         detectable = None if None in alone else all(
             (1.0 - truth) <= (1.0 - DETECTABLE) * (1.0 - a) for a in alone)
+        observable = None if None in alone else all(abs(truth - a) > OBSERVABLE
+                                                    for a in alone)
     found = [(out["effect"], EQUIVALENT.get(out["location"], out["location"]))]
     if "two_effect" in out:
         found = [(e["effect"], EQUIVALENT.get(e["location"], e["location"]))
@@ -182,7 +189,7 @@ def run_case(case: int, seed: int, seconds: float) -> dict[str, Any]:
         "param_flagged": ",".join(k for k, v in out.get("identifiable", {}).items() if not v),
         "false_pair": len(effects) < 2 and "two_effect" in out,
         "gap_before": out["gap_before"], "gap_after": out["gap_after"], "shrink": out["shrink"],
-        "truth_shrink": truth, "detectable": detectable,
+        "truth_shrink": truth, "detectable": detectable, "observable": observable,
         "cpu_s": cpu,
         "pcd_tip_gaps": json.dumps([r["tip_gap_m"] for r in out.get("link_elasticity_pcds", [])]),
     }
@@ -209,6 +216,9 @@ def summarise(rows: list[dict[str, Any]]) -> str:
     cpu = [r["cpu_s"] for r in rows]
     seen = [r for r in eff if r.get("detectable") is not False]
     unseen = [r for r in eff if r.get("detectable") is False]
+    seen_at_all = [r for r in eff if r.get("observable") is not False]
+    pairs_seen = [r for r in pairs if r.get("detectable") is not False]
+    pairs_at_all = [r for r in pairs if r.get("observable") is not False]
     return f"""## sim2real-check: {len(rows)} cases
 
 {head}
@@ -221,9 +231,13 @@ def summarise(rows: list[dict[str, Any]]) -> str:
   held-out gap by >= {DETECTABLE:.0%} (or has no such replay: link elasticity): named
   {frac(seen, 'effect_ok')}, located {frac(seen, 'location_ok')}; the
   {len(unseen)} others, which the run holds less evidence of: named {frac(unseen, 'effect_ok')}
+- single effects whose true replay moves the held-out gap at all (by more than
+  {OBSERVABLE:g} of it): named {frac(seen_at_all, 'effect_ok')}, located
+  {frac(seen_at_all, 'location_ok')}
 - both effects of a pair found: {frac(pairs, 'both_ok')}; of the pairs whose each effect, replayed
   with its true parameters on top of the other, shrinks what the other leaves by >= {DETECTABLE:.0%}
-  (or has no such replay): {frac([r for r in pairs if r.get('detectable') is not False], 'both_ok')}
+  (or has no such replay): {frac(pairs_seen, 'both_ok')}; of the pairs whose each effect moves what
+  the other leaves at all (by more than {OBSERVABLE:g}): {frac(pairs_at_all, 'both_ok')}
 - identifiable parameters within 15 % (delay within one sample), correctly named single
   effects: {frac(eff, 'param_ok')}; cases with a parameter flagged non-identifiable:
   {sum(bool(r.get('param_flagged')) for r in eff if r['effect_ok'])}

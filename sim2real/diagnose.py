@@ -20,7 +20,10 @@
 3. How far: ``gap_before``/``gap_after``/``shrink`` on the held-out blocks (joint and,
    with ``ee``, end-effector prediction error), and the same for the best two-effect model
    found by forward selection (:func:`_second_effect`) when a second effect is significant
-   (a motor-side second effect is fitted by simulation on top of the first). A spring
+   (a motor-side second effect is fitted by simulation on top of the first; two
+   residual-domain ones are replayed as fitted and jointly refitted, the better kept; an
+   encoder offset after a flexible boom is tested on what the boom's deflection leaves of
+   ``ee``). A spring
    that replays poorly, or one fitted where nothing is named, is refitted on top of the
    residual-domain effect it may have absorbed (:func:`_spring_pair`).
 """
@@ -88,6 +91,9 @@ BIAS_MIN_GAIN = 0.02
 #: replayed pair must leave under ``PAIR_GAIN`` of the single's gap (an elastic boom as
 #: the second: ``SECOND_EFFECT_GAIN``).
 PAIR_SHORTLIST = 4
+#: A joint refit that moves a first-effect parameter by more than this share (of the larger
+#: of the two values) has the pair as first fitted replayed as well, the better kept.
+REFIT_MOVED = 0.1
 #: The delay's location from the per-joint tests replaces the best-replaying one unless its
 #: held-out score is more than this factor worse.
 DELAY_MOVE_TOLERANCE = 1.5
@@ -247,13 +253,15 @@ def _ee_significant(sig: Signals, fit: Fit, base: Fit | None = None,
                     ) -> tuple[bool, float, float]:
     """Whether ``fit`` (a sensor bias) explains the measured ``ee`` beyond its noise floor.
 
-    With ``base``, the test is of ``fit`` added to ``base``'s bias against ``base`` alone.
+    With ``base``, the test is of ``fit`` added to ``base``'s bias against ``base`` alone,
+    on what ``base``'s end-effector shift (:attr:`Fit.ee_shift`) leaves of the measured ee.
     """
     if not sig.has_ee or fit.candidate.effect != "sensor_bias" or fit.hypothesis.bias is None:
         return False, 1.0, 0.0
     b0 = base.hypothesis.bias if base is not None else None
     both = fit.hypothesis.bias if b0 is None else fit.hypothesis.bias + b0
-    ratio, excess = ee_explained(sig, both, b0)
+    # after a flexible link, the offset is tested on what its deflection leaves of ee
+    ratio, excess = ee_explained(sig, both, b0, base.ee_shift if base is not None else None)
     return bool(ratio <= EE_MAX_RATIO and excess >= EE_MIN_EXCESS), ratio, excess
 
 
@@ -683,6 +691,37 @@ def _spring_pair(sig: Signals, spring: Fit, spring_gap: float, starts: np.ndarra
     return best, log
 
 
+def _moved(before: dict[str, float], after: dict[str, float]) -> bool:
+    """Whether a refit moved any parameter by more than :data:`REFIT_MOVED` of its size."""
+    return any(abs(after[k] - v) > REFIT_MOVED * max(abs(v), abs(after[k]))
+               for k, v in before.items() if k in after)
+
+
+def _pair_entry(sig: Signals, f1: Fit, f2: Fit, target: np.ndarray, cols: list[int],
+                motor: bool) -> dict[str, Any]:
+    """Significance of ``f2`` on top of ``f1`` (``target``: what the first effect leaves).
+
+    ``strong``: a held-out drop on ``f2``'s own joints (:func:`drop_test`) or a bias seen on
+    ``ee``; ``significant``: that, or a bias whose estimate holds block by block.
+    """
+    pair_hat = (f1.yhat if f1.yhat is not None else 0.0) + f2.yhat
+    own = [j for j in _own_columns(sig, f2) if j in cols]
+    rel, t, excess = drop_test(sig, target, sig.ef - pair_hat, own) if own else (0, 0, 0)
+    ee_ok, ee_ratio, ee_excess = _ee_significant(sig, f2, f1)
+    # gear play or a deflected spring offsets the encoder from the link like a bias:
+    # after a motor-side effect the kinematic residual is no evidence for an encoder offset
+    ee_ok = ee_ok and not motor
+    # an offset that holds block by block on what a residual-domain first effect leaves
+    # (a wrist offset's gravity term, far under the noise): as for a single bias
+    block_t = 0.0 if motor else bias_consistency(sig, f2, sig.ef - (
+        f1.yhat if f1.yhat is not None else 0.0))
+    strong = _significant(rel, t, excess) or ee_ok
+    return {"effect": f2.candidate.effect, "location": f2.candidate.location,
+            "relative_drop": rel, "t": t, "excess": excess, "ee_ratio": ee_ratio,
+            "ee_excess": ee_excess, "block_t": block_t, "strong": strong,
+            "significant": strong or abs(block_t) >= BIAS_MIN_T}
+
+
 def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[Fit, float]],
                    starts: np.ndarray, horizon: int, elastic_fit: Fit | None = None,
                    rattler: str | None = None, free: frozenset[str] = frozenset(),
@@ -719,37 +758,33 @@ def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[
     log: list[dict[str, Any]] = []
     best: tuple[Fit, Fit, float] | None = None
     best_pen = np.inf
-    for f2 in shortlist:
-        f1 = first
+    for f2_0 in shortlist:
+        pairs = [(first, f2_0)]
         if first.yhat is not None and first.candidate.effect in RESIDUAL_EFFECTS:
-            # joint refit of two residual-domain models: alternate once more
-            f1 = fit_candidate(sig, first.candidate, sig.ef - f2.yhat)
-            f2 = fit_candidate(sig, f2.candidate, sig.ef - f1.yhat)
-            if f1.yhat is None:
-                f1 = first
-        pair_hat = (f1.yhat if f1.yhat is not None else 0.0) + f2.yhat
-        own = [j for j in _own_columns(sig, f2) if j in cols]
-        rel, t, excess = drop_test(sig, target, sig.ef - pair_hat, own) if own else (0, 0, 0)
-        ee_ok, ee_ratio, ee_excess = _ee_significant(sig, f2, f1)
-        # gear play or a deflected spring offsets the encoder from the link like a bias:
-        # after a motor-side effect the kinematic residual is no evidence for an encoder offset
-        ee_ok = ee_ok and not motor
-        # an offset that holds block by block on what a residual-domain first effect leaves
-        # (a wrist offset's gravity term, far under the noise): as for a single bias
-        block_t = 0.0 if motor else bias_consistency(sig, f2, sig.ef - (
-            f1.yhat if f1.yhat is not None else 0.0))
-        strong = _significant(rel, t, excess) or ee_ok
-        ok = strong or abs(block_t) >= BIAS_MIN_T
-        entry = {"effect": f2.candidate.effect, "location": f2.candidate.location,
-                 "relative_drop": rel, "t": t, "excess": excess, "ee_ratio": ee_ratio,
-                 "ee_excess": ee_excess, "block_t": block_t, "significant": ok}
-        if ok:
-            g = _replay_gap(sig, f1.hypothesis.combine(f2.hypothesis), starts, horizon)
-            entry["gap_after"] = g
-            pen = g * (1 + PENALTY * f2.n_params)
-            gain = PAIR_GAIN if strong else 1.0 - BIAS_MIN_GAIN
-            if g < gain * first_gap and (best is None or pen < best_pen):
-                best, best_pen = (f1, f2, g), pen
+            # joint refit of two residual-domain models: alternate once more. Where the
+            # refit moves the first effect (:data:`REFIT_MOVED`), the pair as fitted is
+            # replayed too: a residual-domain refit can trade one effect's share for the
+            # other's (a viscous friction and a delay both lag the torque: sim2real-check
+            # case 45's refit took q2's viscous friction from 0 to 9 kN m s/rad, moved a
+            # delay on all joints to 12 ms and replayed 1.26 times worse than before it).
+            f1 = fit_candidate(sig, first.candidate, sig.ef - f2_0.yhat)
+            if f1.yhat is not None:
+                pairs.append((f1, fit_candidate(sig, f2_0.candidate, sig.ef - f1.yhat)))
+                if not _moved(first.parameters, f1.parameters):
+                    pairs.pop(0)  # the refit kept the first effect: one replay
+        entry: dict[str, Any] = {}
+        for f1, f2 in pairs:
+            e = _pair_entry(sig, f1, f2, target, cols, motor)
+            if e["significant"]:
+                g = _replay_gap(sig, f1.hypothesis.combine(f2.hypothesis), starts, horizon)
+                e["gap_after"] = g
+                pen = g * (1 + PENALTY * f2.n_params)
+                gain = PAIR_GAIN if e.pop("strong") else 1.0 - BIAS_MIN_GAIN
+                if g < gain * first_gap and (best is None or pen < best_pen):
+                    best, best_pen = (f1, f2, g), pen
+            e.pop("strong", None)
+            if not entry or e.get("gap_after", np.inf) < entry.get("gap_after", np.inf):
+                entry = e
         log.append(entry)
     names = sig.nominal.robot.joint_names
     if not motor and not elastic.applicable(sig.nominal.robot):

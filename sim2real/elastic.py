@@ -28,7 +28,7 @@ from simgap.sim2real.candidates import Candidate
 from simgap.sim2real.dataset import Dataset
 from simgap.sim2real.fit import Fit
 from simgap.sim2real.rollout import Hypothesis, substeps
-from simgap.sim2real.signals import Signals
+from simgap.sim2real.signals import Signals, forward_kinematics
 
 #: PCD counts whose gap the diagnosis reports (k = 0 is the rigid nominal model).
 PCD_COUNTS = (0, 1, 2)
@@ -148,7 +148,9 @@ def fit_pcd(sig: Signals, k: int) -> PcdFit:
                      hidden=(qpos, qvel))
     # What the model explains of the residual: all but what its observer still has to add.
     yhat = sig.ef + sig.lp(force[:-1])
-    fit = Fit(cand, parameters, ident, 5 * k, yhat, hyp, eff)
+    # The deflection the model puts on the gripper: what an encoder offset is tested against.
+    shift = ee - forward_kinematics(sig.nominal, ds.q) if ds.ee is not None else None
+    fit = Fit(cand, parameters, ident, 5 * k, yhat, hyp, eff, ee_shift=shift)
     if not fitted:
         fit.notes.append("no ee column: the PCD model keeps the nominal beam's stiffness and "
                          "damping (not identifiable from q, qd, u alone here)")

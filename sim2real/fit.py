@@ -58,6 +58,9 @@ class Fit:
         hypothesis: the plant to replay it.
         effect: the effect object (location and parameters), for the report.
         mode: a motor-side fit's link-side start mode (:data:`motor_side.MODES`).
+        ee_shift: what the effect moves the end effector by from the rigid ``FK(q)`` of
+            the measured ``q`` (T, 3), m, where it models that (a flexible link's
+            deflection, :mod:`elastic`), else ``None``.
 
     """
 
@@ -70,6 +73,7 @@ class Fit:
     effect: Effect
     notes: list[str] = field(default_factory=list)
     mode: str | None = None
+    ee_shift: np.ndarray | None = None
 
 
 def _lsq(x: np.ndarray, y: np.ndarray, w: np.ndarray, nonneg: bool) -> tuple[np.ndarray, float]:

@@ -218,14 +218,16 @@ def ee_sensitivity(sig: Signals, rows: np.ndarray, delta: float = 1e-4) -> np.nd
     return out / delta
 
 
-def ee_explained(sig: Signals, bias: np.ndarray,
-                 base: np.ndarray | None = None) -> tuple[float, float]:
+def ee_explained(sig: Signals, bias: np.ndarray, base: np.ndarray | None = None,
+                 shift: np.ndarray | None = None) -> tuple[float, float]:
     """Held-out kinematic residual ratio with ``bias`` over with ``base``, and its significance.
 
     Args:
         sig: the run.
         bias: per-joint encoder offsets tested, rad or m.
         base: the offsets it is compared with (default none).
+        shift: what a first effect moves the end effector by from the rigid ``FK(q)``
+            (T, 3), m, taken off the residual in both (a flexible link's deflection).
 
     Returns:
         ``(ratio, excess)``: the mean squared low-passed kinematic residual on the held-out
@@ -238,7 +240,9 @@ def ee_explained(sig: Signals, bias: np.ndarray,
     rows = np.flatnonzero(sig.test)
 
     def ms(b: np.ndarray | None) -> float:
-        if b is None or not np.any(b):
+        if shift is not None:
+            r = lowpass(kinematic_residual(sig, b) - shift, sig.dt, 2 * sig.cutoff)[rows]
+        elif b is None or not np.any(b):
             r = sig.ee_res[rows]
         else:
             r = lowpass(kinematic_residual(sig, b), sig.dt, 2 * sig.cutoff)[rows]

@@ -23,7 +23,7 @@ from simgap.sim2real.dynamics import NominalModel
 from simgap.sim2real.fit import Fit, fit_candidate
 from simgap.sim2real.recorder import record
 from simgap.sim2real.rollout import HORIZON, Hypothesis, window_starts
-from simgap.sim2real.signals import prepare
+from simgap.sim2real.signals import ee_explained, forward_kinematics, prepare
 
 # ``simgap.sim2real.diagnose`` the attribute is the function; the module, for monkeypatching
 diagnose_module = importlib.import_module("simgap.sim2real.diagnose")
@@ -192,3 +192,55 @@ def test_spring_pair_refits_nothing_where_the_other_joints_are_clean(arm6, monke
     pair, log = diagnose_module._spring_pair(sig, spring, 1.0, starts,
                                              int(round(HORIZON / sig.dt)), None)
     assert pair is None and log == []
+
+
+def test_ee_shift_is_taken_off_the_kinematic_residual(q1_bias_run, arm6) -> None:
+    """An end-effector shift that already explains the offset leaves the offset nothing to do."""
+    sig = prepare(q1_bias_run, NominalModel(arm6))
+    bias = np.zeros(sig.n)
+    bias[0] = 0.01
+    ratio, excess = ee_explained(sig, bias)
+    assert ratio < 0.1 and excess > 25  # the q1 offset explains the measured ee ...
+    shift = (forward_kinematics(sig.nominal, q1_bias_run.q - bias)
+             - forward_kinematics(sig.nominal, q1_bias_run.q))
+    ratio, excess = ee_explained(sig, bias, shift=shift)
+    assert ratio > 10 and excess < 0  # ... but not on top of a shift that moves ee as it does
+
+
+@pytest.fixture(scope="module")
+def crane() -> simgap.models.Robot:
+    return simgap.load_robot("crane", pcd=0)
+
+
+def test_encoder_offset_after_a_flexible_boom_is_found_on_what_its_deflection_leaves(
+        crane) -> None:
+    """A telescope offset under a flexible boom: seen on ee once the PCD model's deflection is off.
+
+    (sim2real-check case 175's run: against the rigid kinematics the boom's deflection
+    hides the 23 mm offset.)
+    """
+    ds = record(crane, ("link_elasticity:link3:stiffness=4.582e+05",
+                        "sensor_bias:q3:bias=0.02285"), seconds=20.0, seed=378357877,
+                rate=500.0, **NOISE)
+    out = diagnose(ds)
+    assert (out["effect"], out["location"]) == ("link_elasticity", "link3")
+    found = [(e["effect"], e["location"]) for e in out["two_effect"]["effects"]]
+    assert found == [("link_elasticity", "link3"), ("sensor_bias", "q3")]
+    assert 0.5 * 0.02285 < out["two_effect"]["effects"][1]["parameters"]["bias"] < 2 * 0.02285
+    assert out["two_effect"]["gap_after"] < out["gap_after"]
+
+
+def test_pair_as_fitted_is_kept_when_its_refit_trades_one_effect_for_the_other(crane) -> None:
+    """A delay on every crane joint after q2 friction: found on all joints, not on q3.
+
+    (sim2real-check case 45's run: refitted jointly with the friction, the delay on all
+    joints moves to 12 ms and replays worse than a delay on q3; as first fitted, better.)
+    """
+    ds = record(crane, ("actuator_delay:all:delay=0.008",
+                        "joint_friction:q2:coulomb=9992,viscous=4431"), seconds=20.0,
+                seed=1015766559, rate=500.0, **NOISE)
+    out = diagnose(ds)
+    found = {(e["effect"], e["location"]) for e in out["two_effect"]["effects"]}
+    assert found == {("joint_friction", "q2"), ("actuator_delay", "all")}
+    delay = out["two_effect"]["effects"][1]["parameters"]["delay"]
+    assert abs(delay - 0.008) <= ds.dt + 1e-9  # within one sample
