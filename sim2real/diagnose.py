@@ -729,11 +729,13 @@ def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[
     """Forward selection of a second effect on top of ``first``.
 
     Every residual-domain candidate is fitted to what ``first`` leaves; the best few are
-    refitted jointly with ``first`` (alternating refits, both residual-domain models),
+    refitted jointly with ``first`` (alternating refits, both residual-domain models; where
+    that moves ``first`` by over :data:`REFIT_MOVED`, the pair as first fitted is tried too),
     kept only when they remove a significant part of the held-out residual on the joints
     they act on (:func:`drop_test`: relative drop, t over held-out blocks, excess over
     the noise floor;
-    a bias seen on ``ee``: :func:`_ee_significant`), and the pair is replayed: it must
+    a bias seen on ``ee``, after a flexible boom on what its deflection leaves of it:
+    :func:`_ee_significant`), and the pair is replayed: it must
     leave under ``PAIR_GAIN`` of ``first``'s held-out gap. After a residual-domain first
     effect a bias whose estimate holds block by block on what the first leaves
     (:func:`bias_consistency`) is kept too when the pair cuts that gap by
