@@ -39,7 +39,9 @@ Cost: the observer is a per-sample Python loop around ``mj_step`` (it pulls the 
 every measurement); the pre-rolls and the fit windows' replays run batched in MuJoCo's C loop
 (:func:`~simgap.sim2real.rollout.batched_rollout`).
 A parameter is flagged non-identifiable when its linearised standard error (windows counted
-as the independent observations) exceeds :data:`MAX_REL_SE` (relative).
+as the independent observations) exceeds :data:`MAX_REL_SE` (relative); a play's width also
+when halving or doubling it leaves the fit windows' error within :data:`WIDTH_PROFILE` times
+the fit's (the linearised error sees only the curvature at the fit, not a flat valley).
 """
 
 from __future__ import annotations
@@ -122,6 +124,14 @@ MAX_NFEV = 6
 MOTOR_MODE_NYQUIST = 0.8
 #: A parameter whose relative standard error exceeds this is flagged non-identifiable.
 MAX_REL_SE = 0.15
+#: A play's width is also flagged when one half or twice as wide, in the mode kept, replays
+#: the fit windows within this factor of the same mean squared error: a profile of the
+#: cost, where the linearised error only sees its curvature at the fit. On the 19 gear
+#: plays named in sim2real-check, the widths 41-97 % off (rattling q1 and q3: cases 14,
+#: 24, 80, 90, 131, 156) gave 0.997-1.525; every one within 2 % (q2, q4, q5, q6), 3.3-1300;
+#: an 8 s run of a q2 play (``test_backlash_width_is_recovered_and_the_gap_shrinks``, 3 %
+#: off), 1.92.
+WIDTH_PROFILE = 1.7
 #: Largest contact penetration / spring deflection the equilibrium search tries, in units of
 #: the joint's torque limit over the stiffness (elasticity) or rad / m (backlash).
 MAX_PENETRATION = 0.05
@@ -574,11 +584,23 @@ def _solve(problem: _Problem, grid: Sequence[np.ndarray], lower: np.ndarray,
                      "cost": float(2 * sol.cost), "mse": mse}
 
 
+def _width_profile(problem: _Problem, x: np.ndarray, mode: str) -> float:
+    """Least ratio of the fit windows' mean squared error with the width halved or doubled."""
+    mse = float(np.mean(problem.residual(x, mode) ** 2))
+    ratios = []
+    for factor in (0.5, 2.0):
+        x1 = np.array(x, float)
+        x1[0] += np.log(factor)
+        ratios.append(float(np.mean(problem.residual(x1, mode) ** 2)) / max(mse, 1e-300))
+    return min(ratios)
+
+
 def _finish(problem: _Problem, cand: Candidate, names: Sequence[str], x: np.ndarray,
             mode: str, info: dict[str, object]) -> Fit:
     se = np.asarray(info["se_log"], float)
     ident = {k: bool(np.isfinite(e) and e <= MAX_REL_SE) for k, e in zip(names, se, strict=True)}
     hyp = problem.hypothesis(x, mode, _all_starts(problem.sig, problem.horizon))
+    profile = _width_profile(problem, x, mode) if cand.effect == "backlash" else None
     # the effect's own values: its build may hold one at a bound (a spring's rotor)
     values = {k: float(getattr(hyp.effects[-1], k)) for k in names}
     pinned = problem.pinned(hyp.effects[-1])
@@ -595,6 +617,11 @@ def _finish(problem: _Problem, cand: Candidate, names: Sequence[str], x: np.ndar
             fit.notes.append(f"{cand.effect}:{cand.location}: {k} is not identifiable from this "
                              "run (its relative standard error exceeds "
                              f"{MAX_REL_SE:.0%})")
+    if profile is not None and profile < WIDTH_PROFILE and ident["width"]:
+        ident["width"] = False
+        fit.notes.append(f"{cand.effect}:{cand.location}: width is not identifiable from this "
+                         f"run: a play half or twice as wide replays the fit windows with "
+                         f"{profile:.2f} times the mean squared error")
     return fit
 
 

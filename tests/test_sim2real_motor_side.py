@@ -160,3 +160,14 @@ def test_spring_motor_mode_is_held_below_nyquist_so_a_q3_play_is_not_a_spring(ar
         return motor_side.replay_gap(sig, fit) * (1 + PENALTY * fit.n_params)
 
     assert score(play) < score(spring)
+
+
+def test_play_width_that_the_replay_hardly_sees_is_flagged(arm6):
+    """A rattling q3 play (sim2real-check case 131's run): the fit's width is far off, and
+    halving or doubling it replays the fit windows about as well, so it is flagged."""
+    ds = record(arm6, ("backlash:q3:width=0.008548",), seconds=20.0, seed=388708426,
+                noise_q=1e-4, noise_qd=1e-3)
+    sig = prepare(ds, NominalModel(arm6))
+    fit = motor_side.fit_backlash(sig, "q3")
+    assert not fit.identifiable["width"]
+    assert any("half or twice as wide" in n for n in fit.notes)
