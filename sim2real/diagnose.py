@@ -771,20 +771,20 @@ def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[
             # delay on all joints to 12 ms and replayed 1.26 times worse than before it).
             f1 = fit_candidate(sig, first.candidate, sig.ef - f2_0.yhat)
             if f1.yhat is not None:
-                pairs.append((f1, fit_candidate(sig, f2_0.candidate, sig.ef - f1.yhat)))
-                if not _moved(first.parameters, f1.parameters):
-                    pairs.pop(0)  # the refit kept the first effect: one replay
+                refit = (f1, fit_candidate(sig, f2_0.candidate, sig.ef - f1.yhat))
+                # a refit that kept the first effect is the only pair replayed
+                pairs = [*pairs, refit] if _moved(first.parameters, f1.parameters) else [refit]
         entry: dict[str, Any] = {}
         for f1, f2 in pairs:
             e = _pair_entry(sig, f1, f2, target, cols, motor)
+            strong = e.pop("strong")
             if e["significant"]:
                 g = _replay_gap(sig, f1.hypothesis.combine(f2.hypothesis), starts, horizon)
                 e["gap_after"] = g
                 pen = g * (1 + PENALTY * f2.n_params)
-                gain = PAIR_GAIN if e.pop("strong") else 1.0 - BIAS_MIN_GAIN
+                gain = PAIR_GAIN if strong else 1.0 - BIAS_MIN_GAIN
                 if g < gain * first_gap and (best is None or pen < best_pen):
                     best, best_pen = (f1, f2, g), pen
-            e.pop("strong", None)
             if not entry or e.get("gap_after", np.inf) < entry.get("gap_after", np.inf):
                 entry = e
         log.append(entry)
