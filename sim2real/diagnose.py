@@ -30,7 +30,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from typing import Any
 
@@ -54,8 +53,22 @@ from simgap.sim2real.fit import (
     rattling,
 )
 from simgap.sim2real.motor_side import fit_joint_elasticity, true_problem
-from simgap.sim2real.rollout import HORIZON, Hypothesis, metric_gap, quiet_mujoco, window_starts
-from simgap.sim2real.signals import Signals, ee_explained, prepare, residual_noise_floor
+from simgap.sim2real.rollout import (
+    HORIZON,
+    Hypothesis,
+    gap,
+    metric_errors,
+    metric_gap,
+    quiet_mujoco,
+    window_starts,
+)
+from simgap.sim2real.signals import (
+    Signals,
+    ee_explained,
+    free_link,
+    prepare,
+    residual_noise_floor,
+)
 from simgap.sim2real.where import localise
 
 #: Effects fitted in the residual domain (:func:`fit_candidate` refits them jointly).
@@ -535,9 +548,9 @@ def _diagnose(ds: Dataset, robot: Robot | None, two_effects: bool) -> dict[str, 
         out["notes"].append(f"an encoder offset on {', '.join(blind)} is not identifiable: "
                             f"{src} do not depend on it; such a bias would go undetected")
     if named and two_effects:
-        pair, search = _second_effect(sig, best, best_gap, fits, test_starts, horizon,
-                                      pcd_fits[1].fit if 1 in pcd_fits else None, rattler,
-                                      frozenset(free))
+        pair, search, on_kept = _second_effect(
+            sig, best, best_gap, fits, test_starts, horizon,
+            pcd_fits[1].fit if 1 in pcd_fits else None, rattler, frozenset(free))
         out["two_effect_search"] = search
         if pair is not None:
             f1, f2, g2 = pair
@@ -545,6 +558,15 @@ def _diagnose(ds: Dataset, robot: Robot | None, two_effects: bool) -> dict[str, 
                 "effects": [_entry(f1, best_score), _entry(f2, g2 / gap_before)],
                 "gap_after": g2, "shrink": 1.0 - g2 / gap_before,
             }
+            if on_kept is not None:
+                names = robot.joint_names
+                kept = [n for n in names if n not in (rattler, best.candidate.location)]
+                out["two_effect"]["notes"] = [
+                    f"{f2.candidate.effect}:{f2.candidate.location} hardly moves the whole "
+                    f"held-out gap, which {best.candidate.effect}:{best.candidate.location} "
+                    f"holds; on the joints it leaves free ({', '.join(kept)}) the pair "
+                    f"replays at {on_kept[1] / on_kept[0]:.1%} of its gap "
+                    f"({on_kept[1]:.3g} against {on_kept[0]:.3g})"]
     spring = next(((f, g) for f, _, g in scored if f.candidate.effect == "joint_elasticity"),
                   None)
     if (two_effects and spring is not None and "two_effect" not in out
@@ -613,14 +635,18 @@ def _pcd_table(sig: Signals, pcd_fits: dict[int, elastic.PcdFit], starts: np.nda
 
 
 def _residual_seconds(sig: Signals, first: Fit, rattler: str | None,
-                      ) -> tuple[list[tuple[Fit, float]], list[int], np.ndarray]:
+                      ) -> tuple[list[tuple[Fit, float]], list[int], np.ndarray, Signals]:
     """Every residual-domain candidate fitted to what ``first`` leaves, best first.
 
     A motor-side first effect has no residual-domain model: its joint's residual is left
-    out of the fits (zero weight) and of the ranking, as a rattling joint's is.
+    out of the fits (zero weight) and of the ranking, as a rattling joint's is, and its link
+    angle is left free on the measured ``ee`` (:func:`.signals.free_link`: an encoder offset
+    is fitted and tested on what that angle cannot explain); where that joint rattles, its
+    link motion is left free in the joint forces too.
 
     Returns:
-        ``([(fit, held-out residual ratio on the kept joints)], kept joints, target)``.
+        ``([(fit, held-out residual ratio on the kept joints)], kept joints, target, the
+        signals the fits saw)``.
 
     """
     motor = first.candidate.effect in MOTOR_SIDE
@@ -629,10 +655,12 @@ def _residual_seconds(sig: Signals, first: Fit, rattler: str | None,
     fit_sig = sig
     if motor:
         masked = np.array([n in skip for n in sig.nominal.robot.joint_names])
-        fit_sig = dataclasses.replace(sig, scale=np.where(masked, np.inf, sig.scale))
+        fit_sig = free_link(sig, first.candidate.location,
+                            forces=first.candidate.location == rattler)
+        fit_sig.scale = np.where(masked, np.inf, sig.scale)
     same = (first.candidate.effect, first.candidate.location)
     base = first.yhat if first.yhat is not None else np.zeros_like(sig.ef)
-    target = sig.ef - base
+    target = fit_sig.ef - base
     tried = []
     for cand in enumerate_candidates(sig):
         if cand.effect == "backlash" or (cand.effect, cand.location) == same:
@@ -642,10 +670,10 @@ def _residual_seconds(sig: Signals, first: Fit, rattler: str | None,
         if cand.location == "all" and cand.effect == first.candidate.effect:
             continue
         f = fit_candidate(fit_sig, cand, target)
-        r = _id_ratio(sig, target, f.yhat, cols) if cols else 1.0
+        r = _id_ratio(fit_sig, target, f.yhat, cols) if cols else 1.0
         tried.append((f, r))
     tried.sort(key=lambda p: p[1] * (1 + PENALTY * p[0].n_params))
-    return tried, cols, target
+    return tried, cols, target, fit_sig
 
 
 def _spring_pair(sig: Signals, spring: Fit, spring_gap: float, starts: np.ndarray,
@@ -669,7 +697,7 @@ def _spring_pair(sig: Signals, spring: Fit, spring_gap: float, starts: np.ndarra
 
     """
     joint = spring.candidate.location
-    tried, _, _ = _residual_seconds(sig, spring, rattler)
+    tried, _, _, _ = _residual_seconds(sig, spring, rattler)
     tried = [(f, r) for f, r in tried if f.candidate.effect in SPRING_PAIR_EFFECTS]
     best: tuple[Fit, Fit, float, float] | None = None
     log: list[dict[str, Any]] = []
@@ -698,19 +726,22 @@ def _moved(before: dict[str, float], after: dict[str, float]) -> bool:
 
 
 def _pair_entry(sig: Signals, f1: Fit, f2: Fit, target: np.ndarray, cols: list[int],
-                motor: bool) -> dict[str, Any]:
+                motor: bool, fit_sig: Signals) -> dict[str, Any]:
     """Significance of ``f2`` on top of ``f1`` (``target``: what the first effect leaves).
 
     ``strong``: a held-out drop on ``f2``'s own joints (:func:`drop_test`) or a bias seen on
-    ``ee``; ``significant``: that, or a bias whose estimate holds block by block.
+    ``ee``, both tested on ``fit_sig``, the signals the candidates were fitted on (after a
+    motor-side effect, on what its joint's free link motion leaves,
+    :func:`.signals.free_link`; where that frees the joint forces, on every kept joint);
+    ``significant``: that, or a bias whose estimate holds block by block.
     """
     pair_hat = (f1.yhat if f1.yhat is not None else 0.0) + f2.yhat
-    own = [j for j in _own_columns(sig, f2) if j in cols]
-    rel, t, excess = drop_test(sig, target, sig.ef - pair_hat, own) if own else (0, 0, 0)
-    ee_ok, ee_ratio, ee_excess = _ee_significant(sig, f2, f1)
-    # gear play or a deflected spring offsets the encoder from the link like a bias:
-    # after a motor-side effect the kinematic residual is no evidence for an encoder offset
-    ee_ok = ee_ok and not motor
+    # where a link angle is free (:func:`.signals.free_link`) a signature spreads over joints
+    own = cols if fit_sig.free_dirs is not None else [
+        j for j in _own_columns(sig, f2) if j in cols]
+    rel, t, excess = (drop_test(fit_sig, target, fit_sig.ef - pair_hat, own) if own
+                      else (0, 0, 0))
+    ee_ok, ee_ratio, ee_excess = _ee_significant(fit_sig, f2, f1)
     # an offset that holds block by block on what a residual-domain first effect leaves
     # (a wrist offset's gravity term, far under the noise): as for a single bias
     block_t = 0.0 if motor else bias_consistency(sig, f2, sig.ef - (
@@ -725,7 +756,8 @@ def _pair_entry(sig: Signals, f1: Fit, f2: Fit, target: np.ndarray, cols: list[i
 def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[Fit, float]],
                    starts: np.ndarray, horizon: int, elastic_fit: Fit | None = None,
                    rattler: str | None = None, free: frozenset[str] = frozenset(),
-                   ) -> tuple[tuple[Fit, Fit, float] | None, list[dict[str, Any]]]:
+                   ) -> tuple[tuple[Fit, Fit, float] | None, list[dict[str, Any]],
+                              tuple[float, float] | None]:
     """Forward selection of a second effect on top of ``first``.
 
     Every residual-domain candidate is fitted to what ``first`` leaves; the best few are
@@ -747,19 +779,31 @@ def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[
     freely, ``free``), kept when the pair replays under ``SECOND_EFFECT_GAIN`` of
     ``first``'s gap.
 
+    After a motor-side first effect the candidates are fitted and tested on what its free
+    link motion leaves (:func:`.signals.free_link`; in the joint forces too where its joint
+    rattles), and after one on a rattling joint a strong pair that does not pass
+    ``PAIR_GAIN`` of the whole gap is kept when it passes it on the kept joints' replay
+    alone (the rattling joint and the end effector left out: a motor rattling in its play
+    holds them whatever is added), unless another pair passes on the whole gap.
+
     Returns:
-        ``((first refitted, second, pair gap) or None, the search log)``.
+        ``((first refitted, second, pair gap) or None, the search log, (first's, the
+        pair's) gap on the kept joints where the pair was kept on them, else None)``.
 
     """
     motor = first.candidate.effect in MOTOR_SIDE
-    tried, cols, target = _residual_seconds(sig, first, rattler)
+    tried, cols, target, fit_sig = _residual_seconds(sig, first, rattler)
     shortlist = [f for f, _ in tried[:PAIR_SHORTLIST]]
-    if not motor:
-        shortlist += [f for f, _ in tried[PAIR_SHORTLIST:] if _ee_significant(sig, f, first)[0]
-                      or abs(bias_consistency(sig, f, target)) >= BIAS_MIN_T]
+    shortlist += [f for f, _ in tried[PAIR_SHORTLIST:] if _ee_significant(fit_sig, f, first)[0]
+                  or (not motor and abs(bias_consistency(sig, f, target)) >= BIAS_MIN_T)]
     log: list[dict[str, Any]] = []
     best: tuple[Fit, Fit, float] | None = None
     best_pen = np.inf
+    # after gear play on a rattling joint, a pair may replay better only on the kept joints
+    kept: tuple[Fit, Fit, float, tuple[float, float]] | None = None
+    kept_pen = np.inf
+    first_kept = (gap(metric_errors(sig, first.hypothesis, starts, horizon)[:, :, cols])
+                  if motor and cols and first.candidate.location == rattler else None)
     for f2_0 in shortlist:
         pairs = [(first, f2_0)]
         if first.yhat is not None and first.candidate.effect in RESIDUAL_EFFECTS:
@@ -776,15 +820,26 @@ def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[
                 pairs = [*pairs, refit] if _moved(first.parameters, f1.parameters) else [refit]
         entry: dict[str, Any] = {}
         for f1, f2 in pairs:
-            e = _pair_entry(sig, f1, f2, target, cols, motor)
+            e = _pair_entry(sig, f1, f2, target, cols, motor, fit_sig)
             strong = e.pop("strong")
             if e["significant"]:
-                g = _replay_gap(sig, f1.hypothesis.combine(f2.hypothesis), starts, horizon)
+                err = metric_errors(sig, f1.hypothesis.combine(f2.hypothesis), starts, horizon)
+                g = gap(err)
                 e["gap_after"] = g
                 pen = g * (1 + PENALTY * f2.n_params)
                 gain = PAIR_GAIN if strong else 1.0 - BIAS_MIN_GAIN
                 if g < gain * first_gap and (best is None or pen < best_pen):
                     best, best_pen = (f1, f2, g), pen
+                elif strong and first_kept is not None:
+                    # a motor rattling in its play, which no replay follows, can hold the
+                    # gap (its joint and the end effector it moves) whatever else is added:
+                    # a strong second effect is judged on the joints its link leaves free
+                    # (sim2real-check case 24: q1 play, 1.36 kg payload on link5)
+                    gk = gap(err[:, :, cols])
+                    e["kept_gap_after"], e["kept_gap_first"] = gk, first_kept
+                    pk = gk * (1 + PENALTY * f2.n_params)
+                    if gk < PAIR_GAIN * first_kept and pk < kept_pen:
+                        kept, kept_pen = (f1, f2, g, (first_kept, gk)), pk
             if not entry or e.get("gap_after", np.inf) < entry.get("gap_after", np.inf):
                 entry = e
         log.append(entry)
@@ -809,10 +864,13 @@ def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[
                 pen = g * (1 + PENALTY * f2.n_params)
                 if g < SECOND_EFFECT_GAIN * first_gap and (best is None or pen < best_pen):
                     best, best_pen = (first, f2, g), pen
+    on_kept = None
+    if best is None and kept is not None:
+        best, on_kept = kept[:3], kept[3]
     if elastic_fit is not None and first.candidate.effect != "link_elasticity":
         g = _replay_gap(sig, first.hypothesis.combine(elastic_fit.hypothesis), starts, horizon)
         log.append({"effect": "link_elasticity", "location": elastic_fit.candidate.location,
                     "gap_after": g})
         if g < SECOND_EFFECT_GAIN * first_gap and (best is None or g < best[2]):
-            best = (first, elastic_fit, g)
-    return best, log
+            best, on_kept = (first, elastic_fit, g), None
+    return best, log, on_kept

@@ -134,18 +134,31 @@ def fit_friction(sig: Signals, target: np.ndarray, joint: str) -> Fit:
     qd = sig.qdf[:-1, j]
     # implicitfast integrates joint damping implicitly: the damper acts on qd_{k+1}.
     qd_next = sig.qdf[1:, j]
-    x = np.stack([sig.lp(np.sign(qd)), sig.lp(qd_next)], axis=1)
     fc = min(float(cfg["cutoff"]), sig.cutoff)
-    x2 = lowpass(x, sig.dt, fc)
-    y2 = lowpass(target[:, j], sig.dt, fc)
     rows = _friction_rows(sig, j)
-    theta, cond = _lsq(x2[rows], y2[rows], np.ones(int(rows.sum())), nonneg=True)
-    rel = _relative_se(x2[rows], y2[rows] - x2[rows] @ theta, theta, sig.dt, fc)
+    if sig.free_dirs is None:
+        x = np.stack([sig.lp(np.sign(qd)), sig.lp(qd_next)], axis=1)
+        x2 = lowpass(x, sig.dt, fc)
+        y2 = lowpass(target[:, j], sig.dt, fc)
+        theta, cond = _lsq(x2[rows], y2[rows], np.ones(int(rows.sum())), nonneg=True)
+        rel = _relative_se(x2[rows], y2[rows] - x2[rows] @ theta, theta, sig.dt, fc)
+    else:  # a free link angle spreads the friction force over the joints: all columns
+        x = np.zeros((2, *target.shape))
+        x[0, :, j], x[1, :, j] = np.sign(qd), qd_next
+        x = np.stack([sig.signature(xi) for xi in x], axis=-1)  # (T-1, n, 2)
+        w = 1.0 / sig.scale
+        x2 = (lowpass(x, sig.dt, fc)[rows] * w[None, :, None]).reshape(-1, 2)
+        y2 = (lowpass(target, sig.dt, fc)[rows] * w).ravel()
+        theta, cond = _lsq(x2, y2, np.ones(y2.size), nonneg=True)
+        rel = _relative_se(x2, y2 - x2 @ theta, theta, sig.dt, fc)
     moving = float(np.std(qd[sig.train])) > 1e-6 and cond < MAX_COND
     ident = {key: bool(moving and rel[i] <= cfg["max_rel_se"])
              for i, key in enumerate(("coulomb", "viscous"))}
     yhat = np.zeros_like(target)
-    yhat[:, j] = x @ theta
+    if sig.free_dirs is None:
+        yhat[:, j] = x @ theta
+    else:
+        yhat = x @ theta
     params = {"coulomb": float(theta[0]), "viscous": float(theta[1])}
     eff = JointFriction(location=joint, **params)
     fit = Fit(Candidate("joint_friction", joint), params, ident, 2, yhat,
@@ -162,7 +175,7 @@ def fit_friction(sig: Signals, target: np.ndarray, joint: str) -> Fit:
 def fit_payload(sig: Signals, target: np.ndarray, cand: Candidate) -> Fit:
     """Point mass at ``cand.location``: ``e = m Y_b(q, qd, a)``, ``m >= 0``."""
     nm = sig.nominal
-    y = sig.lp(nm.payload_regressor(cand.location, sig.q, sig.qd, sig.a))
+    y = sig.signature(nm.payload_regressor(cand.location, sig.q, sig.qd, sig.a))
     tr = sig.train
     w = 1.0 / sig.scale
     x = (y[tr] * w).ravel()[:, None]
@@ -207,7 +220,7 @@ def fit_bias(sig: Signals, target: np.ndarray, joint: str) -> Fit:
     def sig_at(b: float) -> np.ndarray:
         q = sig.q.copy()
         q[:, j] -= b
-        return sig.lp(nm.inverse_dynamics(q, sig.qd, sig.a) - tau0)
+        return sig.signature(nm.inverse_dynamics(q, sig.qd, sig.a) - tau0)
 
     delta = 1e-3
     d1 = sig_at(delta) / delta
@@ -263,16 +276,27 @@ def fit_delay(sig: Signals, target: np.ndarray, location: str) -> Fit:
     tr = sig.train
     w = 1.0 / sig.scale[cols]
     best = (np.inf, 0, np.zeros_like(target[:, cols]))
+    free = sig.free_dirs is not None  # a free link angle spreads a signature over joints
+    if free:
+        cols_out, w = list(range(sig.n)), 1.0 / sig.scale
+        best = (np.inf, 0, np.zeros_like(target))
+    else:
+        cols_out = cols
     for k in range(1, int(round(MAX_DELAY / sig.dt)) + 1):
         shifted = np.zeros_like(u[:, cols])
         shifted[k:] = u[:-k, cols]
-        y = sig.lp((u[:, cols] - shifted)[:-1])
-        sse = float(np.sum(((target[tr][:, cols] - y[tr]) * w) ** 2))
+        if free:
+            full = np.zeros_like(target)
+            full[:, cols] = (u[:, cols] - shifted)[:-1]
+            y = sig.signature(full)
+        else:
+            y = sig.lp((u[:, cols] - shifted)[:-1])
+        sse = float(np.sum(((target[tr][:, cols_out] - y[tr]) * w) ** 2))
         if sse < best[0]:
             best = (sse, k, y)
     _, k, y = best
     yhat = np.zeros_like(target)
-    yhat[:, cols] = y
+    yhat[:, cols_out] = y
     shift = np.zeros(sig.n, int)
     shift[cols] = k
     delay = k * sig.dt
@@ -292,7 +316,9 @@ def fit_friction_all(sig: Signals, target: np.ndarray) -> Fit:
     """Coulomb and viscous friction on every controlled joint, each its own pair.
 
     Parameters ``coulomb_<joint>`` and ``viscous_<joint>`` (N m, N m s/rad; N, N s/m);
-    ``2 n`` fitted parameters (the complexity penalty counts them all).
+    ``2 n`` fitted parameters (the complexity penalty counts them all). Each joint's pair is
+    fitted alone; where a free link angle spreads the signatures over the joints
+    (:func:`.signals.free_link`), their overlap is not refitted jointly.
     """
     names = sig.nominal.robot.joint_names
     fits = [fit_friction(sig, target, j) for j in names]

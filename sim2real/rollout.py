@@ -299,6 +299,18 @@ def _replay_batched(plant: Plant, starts: np.ndarray, horizon: int, u_all: np.nd
     out[bad] = np.clip(np.nan_to_num(out[bad], nan=DIVERGED), -DIVERGED, DIVERGED)
 
 
+def metric_errors(sig: Signals, hyp: Hypothesis, starts: np.ndarray, horizon: int,
+                  ) -> np.ndarray:
+    """The errors :func:`metric_gap` takes the RMS of: ``(W, horizon, n [+ 3])``.
+
+    Joint errors (rad or m), then, when the run measured ``ee``, the end-effector error
+    (m) divided by the robot's largest lever.
+    """
+    err = rollout_errors(sig, hyp, starts, horizon, with_ee=True)
+    err[:, :, sig.n:] /= sig.ee_lever
+    return err
+
+
 def metric_gap(sig: Signals, hyp: Hypothesis, starts: np.ndarray, horizon: int) -> float:
     """The diagnosis' gap of ``hyp`` on windows ``starts`` (rad or m).
 
@@ -306,9 +318,7 @@ def metric_gap(sig: Signals, hyp: Hypothesis, starts: np.ndarray, horizon: int) 
     more columns when the run measured ``ee`` (``gap_metric`` of the diagnosis' JSON says it
     in words).
     """
-    err = rollout_errors(sig, hyp, starts, horizon, with_ee=True)
-    err[:, :, sig.n:] /= sig.ee_lever
-    return gap(err)
+    return gap(metric_errors(sig, hyp, starts, horizon))
 
 
 def gap(errors: np.ndarray) -> float:

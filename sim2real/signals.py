@@ -54,6 +54,14 @@ class Signals:
             ``|dFK/dq_j|`` over the joints; ee errors divided by it are joint-like.
         ee_noise: noise floor of the kinematic residual ``ee - ee_fk`` after the low-pass,
             m (RMS per axis, estimated from its high-frequency part), 0 without ``ee``.
+        ee_free: per row, the unit direction (T, 3) in which a joint whose link angle is not
+            measured (a motor-side effect's: gear play, a deflected transmission) moves the
+            end effector, or ``None``: the kinematic residual is then taken orthogonal to
+            it (:func:`free_link`), and :attr:`ee_res` and :attr:`ee_noise` are of that part.
+        free_dirs, free_duals: per row, the joint forces (T-1, n, k) an unmeasured link
+            motion adds to the residual (orthonormal in actuator-scaled coordinates:
+            ``scale`` times, and over ``scale``, the basis), or ``None``: see
+            :meth:`project` and :func:`free_link`.
         qd_note: why the run's ``qd`` was replaced by differences of ``q`` (see
             :data:`QD_LAG_MIN`), or ``None`` (it was used as recorded); :attr:`dataset` is
             then a copy with the replacement (the caller's run is untouched).
@@ -82,11 +90,28 @@ class Signals:
     ee_res: np.ndarray | None = None
     ee_noise: float = 0.0
     ee_lever: float = 1.0
+    ee_free: np.ndarray | None = None
+    free_dirs: np.ndarray | None = None
+    free_duals: np.ndarray | None = None
     qd_note: str | None = None
 
     def lp(self, x: np.ndarray) -> np.ndarray:
         """The same low-pass as :attr:`ef`, along axis 0."""
         return lowpass(x, self.dt, self.cutoff)
+
+    def project(self, x: np.ndarray) -> np.ndarray:
+        """Joint forces ``x`` (T-1, n) less their part a free link angle explains (or ``x``)."""
+        if self.free_dirs is None:
+            return x
+        return x - np.einsum("tnk,tk->tn", self.free_dirs,
+                             np.einsum("tnk,tn->tk", self.free_duals, x))
+
+    def signature(self, x: np.ndarray) -> np.ndarray:
+        """A candidate's joint forces (T-1, n) as the fits compare them with :attr:`ef`.
+
+        Low-passed like :attr:`ef`, after :meth:`project` where a link angle is free.
+        """
+        return self.lp(self.project(x))
 
     @property
     def n(self) -> int:
@@ -203,7 +228,78 @@ def kinematic_residual(sig: Signals, bias: np.ndarray | None = None,
     q = sig.dataset.q[rows]
     if bias is not None:
         q = q - bias
-    return sig.ee[rows] - forward_kinematics(sig.nominal, q)
+    r = sig.ee[rows] - forward_kinematics(sig.nominal, q)
+    if sig.ee_free is not None:  # only what the free link angle cannot move
+        c = sig.ee_free[rows]
+        r = r - np.sum(r * c, axis=1, keepdims=True) * c
+    return r
+
+
+def free_link(sig: Signals, joint: str, forces: bool = True, delta: float = 1e-4) -> Signals:
+    """``sig`` with ``joint``'s link motion left free (a motor-side effect on it).
+
+    Gear play or a deflected transmission leaves the link off its encoder by an unknown
+    angle (or length) at every instant, and its velocity and acceleration off the measured
+    ones (a motor rattling in its play: by far). Only what that cannot explain is evidence
+    of another effect:
+
+    - on ``ee``, the part of the kinematic residual orthogonal, row by row, to
+      ``dFK/dq_joint`` (:attr:`Signals.ee_free`; nothing is taken off where the joint moves
+      the end effector under 1e-6 m per rad or m);
+    - with ``forces``, in the joint forces, the part of the residual orthogonal
+      (actuator-scaled), row by row, to every force an error in the link's motion adds to
+      the nominal inverse dynamics: the joint's own force, its mass-matrix column, the
+      gradients in its position and velocity and its centripetal term (the last two span
+      the forces quadratic in its velocity). ``e`` and ``ef`` are that part, and the
+      candidates' signatures (:meth:`Signals.signature`) are taken alike, with the joint's
+      measured ``q, qd, a`` low-passed like ``ef`` as the link's estimate. That leaves a
+      6-joint arm one or two of its five other dimensions per row: the diagnosis takes it
+      where the joint rattles, whose coupling swamps every other joint's residual, and
+      not for a spring, whose deflection is small and smooth.
+    """
+    nm = sig.nominal
+    j = nm.robot.joint_names.index(joint)
+    if not forces:
+        out = dataclasses.replace(sig)
+        return _free_ee(out, j, delta) if sig.ee is not None else out
+    # the directions at the low-passed state: at the measured one, the gradient in q_j
+    # would carry the differenced acceleration's noise, and the projection, turning at
+    # that rate, would fold it into the band the fits see
+    q, qd, a = sig.lp(sig.q), sig.lp(sig.qd), sig.lp(sig.a)
+    unit = np.zeros_like(q)
+    unit[:, j] = 1.0
+    zero = np.zeros_like(q)
+    tau = nm.inverse_dynamics(q, qd, a)
+    dirs = np.stack([unit, nm.inverse_dynamics(q, qd, a + unit) - tau,
+                     (nm.inverse_dynamics(q + delta * unit, qd, a) - tau) / delta,
+                     (nm.inverse_dynamics(q, qd + delta * unit, a) - tau) / delta,
+                     nm.inverse_dynamics(q, unit, zero) - nm.inverse_dynamics(q, zero, zero)],
+                    axis=2) / sig.scale[None, :, None]
+    basis, sv, _ = np.linalg.svd(dirs, full_matrices=False)
+    # a direction the others already span (a vertical axis' gravity gradient is zero)
+    basis = basis * (sv > 1e-9 * sv[:, :1])[:, None, :]
+    link = {"q": sig.q.copy(), "qd": sig.qd.copy(), "a": sig.a.copy()}
+    for v, smooth in zip(link.values(), (q, qd, a), strict=True):
+        v[:, j] = smooth[:, j]
+    out = dataclasses.replace(sig, free_dirs=basis * sig.scale[None, :, None],
+                              free_duals=basis / sig.scale[None, :, None], **link)
+    out.e = out.project(sig.e)
+    out.ef = out.lp(out.e)
+    return _free_ee(out, j, delta) if sig.ee is not None else out
+
+
+def _free_ee(out: Signals, j: int, delta: float) -> Signals:
+    """:func:`free_link`'s kinematic part, in place on ``out`` (a copy)."""
+    q = out.dataset.q
+    qj = q.copy()
+    qj[:, j] += delta
+    d = forward_kinematics(out.nominal, qj) - forward_kinematics(out.nominal, q)
+    norm = np.linalg.norm(d, axis=1, keepdims=True)
+    out.ee_free = np.where(norm > 1e-6 * delta, d / np.maximum(norm, 1e-300), 0.0)
+    raw = kinematic_residual(out)
+    out.ee_res = lowpass(raw, out.dt, 2 * out.cutoff)
+    out.ee_noise = ee_noise_floor(raw, out.dt, out.cutoff)
+    return out
 
 
 def ee_sensitivity(sig: Signals, rows: np.ndarray, delta: float = 1e-4) -> np.ndarray:
