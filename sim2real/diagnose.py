@@ -802,8 +802,8 @@ def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[
     # after gear play on a rattling joint, a pair may replay better only on the kept joints
     kept: tuple[Fit, Fit, float, tuple[float, float]] | None = None
     kept_pen = np.inf
-    first_kept = (gap(metric_errors(sig, first.hypothesis, starts, horizon)[:, :, cols])
-                  if motor and cols and first.candidate.location == rattler else None)
+    kept_gate = motor and bool(cols) and first.candidate.location == rattler
+    first_kept: float | None = None  # replayed when a pair first needs it
     for f2_0 in shortlist:
         pairs = [(first, f2_0)]
         if first.yhat is not None and first.candidate.effect in RESIDUAL_EFFECTS:
@@ -830,11 +830,14 @@ def _second_effect(sig: Signals, first: Fit, first_gap: float, fits: list[tuple[
                 gain = PAIR_GAIN if strong else 1.0 - BIAS_MIN_GAIN
                 if g < gain * first_gap and (best is None or pen < best_pen):
                     best, best_pen = (f1, f2, g), pen
-                elif strong and first_kept is not None:
+                elif strong and kept_gate:
                     # a motor rattling in its play, which no replay follows, can hold the
                     # gap (its joint and the end effector it moves) whatever else is added:
                     # a strong second effect is judged on the joints its link leaves free
                     # (sim2real-check case 24: q1 play, 1.36 kg payload on link5)
+                    if first_kept is None:
+                        first_kept = gap(metric_errors(sig, first.hypothesis, starts,
+                                                       horizon)[:, :, cols])
                     gk = gap(err[:, :, cols])
                     e["kept_gap_after"], e["kept_gap_first"] = gk, first_kept
                     pk = gk * (1 + PENALTY * f2.n_params)

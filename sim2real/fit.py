@@ -136,29 +136,26 @@ def fit_friction(sig: Signals, target: np.ndarray, joint: str) -> Fit:
     qd_next = sig.qdf[1:, j]
     fc = min(float(cfg["cutoff"]), sig.cutoff)
     rows = _friction_rows(sig, j)
-    if sig.free_dirs is None:
+    if sig.free_dirs is None:  # the force acts on joint j's row alone: x (T-1, 2)
         x = np.stack([sig.lp(np.sign(qd)), sig.lp(qd_next)], axis=1)
-        x2 = lowpass(x, sig.dt, fc)
-        y2 = lowpass(target[:, j], sig.dt, fc)
-        theta, cond = _lsq(x2[rows], y2[rows], np.ones(int(rows.sum())), nonneg=True)
-        rel = _relative_se(x2[rows], y2[rows] - x2[rows] @ theta, theta, sig.dt, fc)
-    else:  # a free link angle spreads the friction force over the joints: all columns
+        x2 = lowpass(x, sig.dt, fc)[rows]
+        y2 = lowpass(target[:, j], sig.dt, fc)[rows]
+    else:  # a free link angle spreads it over the joints: x (T-1, n, 2), every row
         x = np.zeros((2, *target.shape))
         x[0, :, j], x[1, :, j] = np.sign(qd), qd_next
-        x = np.stack([sig.signature(xi) for xi in x], axis=-1)  # (T-1, n, 2)
+        x = np.stack([sig.signature(xi) for xi in x], axis=-1)
         w = 1.0 / sig.scale
         x2 = (lowpass(x, sig.dt, fc)[rows] * w[None, :, None]).reshape(-1, 2)
         y2 = (lowpass(target, sig.dt, fc)[rows] * w).ravel()
-        theta, cond = _lsq(x2, y2, np.ones(y2.size), nonneg=True)
-        rel = _relative_se(x2, y2 - x2 @ theta, theta, sig.dt, fc)
+    theta, cond = _lsq(x2, y2, np.ones(y2.size), nonneg=True)
+    rel = _relative_se(x2, y2 - x2 @ theta, theta, sig.dt, fc)
     moving = float(np.std(qd[sig.train])) > 1e-6 and cond < MAX_COND
     ident = {key: bool(moving and rel[i] <= cfg["max_rel_se"])
              for i, key in enumerate(("coulomb", "viscous"))}
-    yhat = np.zeros_like(target)
-    if sig.free_dirs is None:
-        yhat[:, j] = x @ theta
-    else:
-        yhat = x @ theta
+    force = x @ theta
+    yhat = force if force.ndim == 2 else np.zeros_like(target)
+    if force.ndim == 1:  # joint j's row alone
+        yhat[:, j] = force
     params = {"coulomb": float(theta[0]), "viscous": float(theta[1])}
     eff = JointFriction(location=joint, **params)
     fit = Fit(Candidate("joint_friction", joint), params, ident, 2, yhat,

@@ -293,7 +293,7 @@ def _free_ee(out: Signals, j: int, delta: float) -> Signals:
     q = out.dataset.q
     qj = q.copy()
     qj[:, j] += delta
-    d = forward_kinematics(out.nominal, qj) - forward_kinematics(out.nominal, q)
+    d = forward_kinematics(out.nominal, qj) - out.ee_fk
     norm = np.linalg.norm(d, axis=1, keepdims=True)
     out.ee_free = np.where(norm > 1e-6 * delta, d / np.maximum(norm, 1e-300), 0.0)
     raw = kinematic_residual(out)
