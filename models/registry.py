@@ -40,4 +40,5 @@ def load_robot(name: str, **params: object) -> Robot:
     unknown = sorted(set(params) - known)
     if unknown:
         raise ValueError(f"unknown parameter(s) {unknown} for robot {name!r}")
-    return make(**params)
+    # (JSON has no tuples: a list given for a tuple-valued parameter is taken as one)
+    return make(**{k: tuple(v) if isinstance(v, list) else v for k, v in params.items()})

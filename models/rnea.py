@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from simgap.models.chain import Chain, move_matrix
+from simgap.models.chain import Chain, Frame, move_matrix
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 
@@ -138,6 +138,111 @@ def _motion_subspace(body: _Body) -> np.ndarray:
     return s
 
 
+def _velocities(bodies: list[_Body], xs: list[ca.SX], ss: list[ca.DM], qd: ca.SX,
+                ) -> list[ca.SX]:
+    """Spatial velocity of every body (body coordinates)."""
+    v: list[ca.SX] = []
+    for k, b in enumerate(bodies):
+        v_par = ca.SX.zeros(6) if b.parent < 0 else v[b.parent]
+        v.append(ca.mtimes(xs[k], v_par) + ss[k] * qd[b.joint])
+    return v
+
+
+def _newton_euler(bodies: list[_Body], xs: list[ca.SX], ss: list[ca.DM], inert: list,
+                  v: list[ca.SX], qd: ca.SX, qdd: ca.SX, a_grav: ca.DM, n: int) -> ca.SX:
+    """Joint forces of the rigid bodies alone (no armature, springs or dampers), (n,)."""
+    acc: list[ca.SX] = []
+    force: list[ca.SX] = []
+    for k, b in enumerate(bodies):
+        vj = ss[k] * qd[b.joint]
+        a_par = a_grav if b.parent < 0 else acc[b.parent]
+        acc.append(ca.mtimes(xs[k], a_par) + ss[k] * qdd[b.joint] + ca.mtimes(_crm(v[k]), vj))
+        force.append(ca.mtimes(inert[k], acc[k]) + ca.mtimes(_crf(v[k]), ca.mtimes(inert[k], v[k])))
+    tau = [ca.SX(0)] * n
+    for k in reversed(range(len(bodies))):
+        b = bodies[k]
+        tau[b.joint] = ca.dot(ss[k], force[k])
+        if b.parent >= 0:
+            force[b.parent] = force[b.parent] + ca.mtimes(xs[k].T, force[k])
+    return ca.vertcat(*tau)
+
+
+def inertial_parameters(frame: Frame) -> np.ndarray:
+    """A frame's 10 inertial parameters in its own coordinates (see :func:`build_regressor`).
+
+    ``[m, m cx, m cy, m cz, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]`` with the rotational inertia about
+    the frame's origin.
+    """
+    c = np.asarray(frame.com, float)
+    about = frame.inertia_matrix + frame.mass * (c @ c * np.eye(3) - np.outer(c, c))
+    return np.r_[frame.mass, frame.mass * c, about[0, 0], about[1, 1], about[2, 2],
+                 about[0, 1], about[0, 2], about[1, 2]]
+
+
+def _symbolic_inertia(pi: ca.SX, rot: np.ndarray, pos: np.ndarray) -> ca.SX:
+    """6x6 spatial inertia at a body's origin of a frame with parameters ``pi`` (10,).
+
+    The frame sits at ``pos`` with orientation ``rot`` in the body; linear in ``pi``.
+    """
+    m, h = pi[0], pi[1:4]
+    ixx, iyy, izz, ixy, ixz, iyz = (pi[k] for k in range(4, 10))
+    about = ca.vertcat(ca.horzcat(ixx, ixy, ixz), ca.horzcat(ixy, iyy, iyz),
+                       ca.horzcat(ixz, iyz, izz))
+    r, p = ca.DM(rot), ca.DM(pos)
+    rh = ca.mtimes(r, h)
+    inner = 2 * ca.dot(p, rh) + m * float(pos @ pos)
+    rot_part = (ca.mtimes([r, about, r.T]) + inner * ca.DM.eye(3)
+                - (ca.mtimes(rh, p.T) + ca.mtimes(p, rh.T) + m * ca.DM(np.outer(pos, pos))))
+    first = rh + m * p
+    out = ca.SX.zeros(6, 6)
+    out[:3, :3] = rot_part
+    out[:3, 3:] = _skew(first)
+    out[3:, :3] = _skew(first).T
+    out[3:, 3:] = m * ca.DM.eye(3)
+    return out
+
+
+def build_regressor(chain: Chain) -> tuple[ca.Function, tuple[str, ...]]:
+    """The rigid-body inverse dynamics as a linear map of every frame's inertial parameters.
+
+    Returns:
+        ``Y(q, qd, qdd) -> (n, 10 F)`` and the ``F`` frame names: the joint forces of the
+        rigid bodies are ``Y @ concat(inertial_parameters(f) for f in frames)`` (armature,
+        springs and dampers excluded). Frame ``f``'s columns ``10 i .. 10 i + 9`` are the
+        forces per unit of its parameters.
+
+    """
+    n = len(chain.joints)
+    index = {nm: k for k, nm in enumerate(chain.joint_names)}
+    q, qd, qdd = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("qdd", n)
+    bodies = _bodies(chain)
+    names = tuple(f.name for f in chain.frames)
+    pis = ca.SX.sym("pi", 10 * len(names))
+    inert = [ca.SX(b.inertia * 0.0) for b in bodies]
+    attach: dict[str, tuple[int, np.ndarray]] = {"world": (-1, np.eye(4))}
+    for i, f in enumerate(chain.frames):
+        body, tf = attach[f.parent]
+        tf = tf.copy()
+        for mv in f.moves:
+            if mv.is_joint:
+                body, tf = next(k for k, b in enumerate(bodies)
+                                if b.joint == index[str(mv.value)]), np.eye(4)
+            else:
+                tf = tf @ move_matrix(mv, float(mv.value))
+        attach[f.name] = (body, tf)
+        if body >= 0:
+            inert[body] = inert[body] + _symbolic_inertia(pis[10 * i:10 * i + 10], tf[:3, :3],
+                                                          tf[:3, 3])
+    xs = [_joint_transform(b, q[b.joint]) for b in bodies]
+    ss = [ca.DM(_motion_subspace(b)) for b in bodies]
+    a_grav = ca.DM([0.0, 0.0, 0.0, *(-np.asarray(chain.gravity))])
+    tau = _newton_euler(bodies, xs, ss, inert, _velocities(bodies, xs, ss, qd), qd, qdd,
+                        a_grav, n)
+    y = ca.jacobian(tau, pis)
+    return ca.Function("inertial_regressor", [q, qd, qdd], [y], ["q", "qd", "qdd"], ["Y"],
+                       {"cse": True}), names
+
+
 def build_recursive(chain: Chain) -> RecursiveModel:
     """Build RNEA and ABA CasADi functions of ``chain`` (same model as ``build_analytic``)."""
     n = len(chain.joints)
@@ -162,23 +267,9 @@ def build_recursive(chain: Chain) -> RecursiveModel:
     inert = [ca.DM(b.inertia) for b in bodies]
 
     # Recursive Newton-Euler: Q = M qdd + h - passive.
-    v: list[ca.SX] = []
-    acc: list[ca.SX] = []
-    force: list[ca.SX] = []
-    for k, b in enumerate(bodies):
-        vj = ss[k] * qd[b.joint]
-        v_par = ca.SX.zeros(6) if b.parent < 0 else v[b.parent]
-        a_par = a_grav if b.parent < 0 else acc[b.parent]
-        v.append(ca.mtimes(xs[k], v_par) + vj)
-        acc.append(ca.mtimes(xs[k], a_par) + ss[k] * qdd[b.joint] + ca.mtimes(_crm(v[k]), vj))
-        force.append(ca.mtimes(inert[k], acc[k]) + ca.mtimes(_crf(v[k]), ca.mtimes(inert[k], v[k])))
-    tau = [ca.SX(0)] * n
-    for k in reversed(range(len(bodies))):
-        b = bodies[k]
-        tau[b.joint] = ca.dot(ss[k], force[k]) + armature[b.joint] * qdd[b.joint]
-        if b.parent >= 0:
-            force[b.parent] = force[b.parent] + ca.mtimes(xs[k].T, force[k])
-    q_force = ca.vertcat(*tau) - passive
+    v = _velocities(bodies, xs, ss, qd)
+    q_force = _newton_euler(bodies, xs, ss, inert, v, qd, qdd, a_grav, n)
+    q_force = q_force + armature * qdd - passive
 
     # Articulated-body algorithm: qdd for generalised force Q = B u + passive.
     gen = ca.mtimes(ca.DM(actuation), u) + passive

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, is_dataclass
+from dataclasses import MISSING, asdict, fields, is_dataclass
 from functools import cached_property
 from typing import Any
 
@@ -81,5 +81,19 @@ class Robot:
     def params_dict(self) -> dict[str, Any]:
         """The parameters as a JSON-friendly dict."""
         return asdict(self.params)
+
+    def overrides(self) -> dict[str, Any]:
+        """The parameters that differ from their defaults (JSON-ready: tuples as lists).
+
+        ``load_robot(robot.name, **robot.overrides())`` rebuilds this robot.
+        """
+        out: dict[str, Any] = {}
+        for f in fields(self.params):
+            value = getattr(self.params, f.name)
+            default = (f.default if f.default is not MISSING else
+                       f.default_factory() if f.default_factory is not MISSING else MISSING)
+            if default is MISSING or value != default:
+                out[f.name] = list(value) if isinstance(value, tuple) else value
+        return out
 
 

@@ -56,7 +56,7 @@ from simgap.mpc.solvers import SolverSpec
 
 #: Effects this module can put into the MPC's model.
 SUPPORTED = ("none", "payload", "joint_friction", "sensor_bias", "actuator_delay",
-             "joint_elasticity", "backlash")
+             "joint_elasticity", "backlash", "torque_offset")
 #: Transmitted torque, as a fraction of the joint's effort, over which the side of the gear
 #: play the link rests on goes from one end to the other (the ``tanh`` scale).
 PLAY_TORQUE_SCALE = 0.02
@@ -80,6 +80,7 @@ class ModelCorrection:
         compliance: transmission compliance per joint (``1 / stiffness``), rad/(N m), m/N.
         half_play: half the gear play per joint, rad (m).
         rotor: motor-side inertia added to each joint's armature, kg m^2 (kg).
+        offset: a constant generalised force per joint (``torque_offset``), N m (N).
 
     """
 
@@ -92,6 +93,7 @@ class ModelCorrection:
     compliance: np.ndarray | None = None
     half_play: np.ndarray | None = None
     rotor: np.ndarray | None = None
+    offset: np.ndarray | None = None
 
     @property
     def has_transmission(self) -> bool:
@@ -105,11 +107,12 @@ class ModelCorrection:
         return bool(np.any(self.coulomb > 0) or np.any(self.viscous > 0))
 
 
-def payload_chain(chain: Chain, body: str, mass: float) -> Chain:
-    """``chain`` plus a frame ``<body>_payload`` of ``mass`` kg at the origin of ``body``.
+def payload_chain(chain: Chain, body: str, mass: float,
+                  com: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Chain:
+    """``chain`` plus a frame ``<body>_payload`` of ``mass`` kg at ``com`` in ``body``'s frame.
 
     The frame is the plant's payload: a solid sphere of radius ``PAYLOAD_RADIUS`` (inertia
-    ``2/5 m r^2`` about its centre) rigidly fixed at the body's origin.
+    ``2/5 m r^2`` about its centre) rigidly fixed at ``com`` (default the body's origin).
 
     Raises:
         ValueError: for an unknown body, a body that already carries a payload frame, or
@@ -127,7 +130,8 @@ def payload_chain(chain: Chain, body: str, mass: float) -> Chain:
     if mass == 0:
         return chain
     inertia = 0.4 * mass * PAYLOAD_RADIUS**2
-    frame = Frame(name, body, (), mass=float(mass), inertia=(inertia,) * 3, radius=PAYLOAD_RADIUS)
+    frame = Frame(name, body, (), mass=float(mass), com=tuple(float(c) for c in com),
+                  inertia=(inertia,) * 3, radius=PAYLOAD_RADIUS)
     return dataclasses.replace(chain, frames=(*chain.frames, frame))
 
 
@@ -154,7 +158,7 @@ def effects_from_diagnosis(result: Mapping[str, Any], robot: Robot,
     out = []
     for entry in entries:
         name = entry.get("effect")
-        if name == "none":
+        if name in ("none", "unexplained"):  # nothing the vocabulary can put in a model
             continue
         if name not in EFFECTS:
             raise ValueError(f"diagnosis names unknown effect {name!r}; known: {sorted(EFFECTS)}")
@@ -184,7 +188,7 @@ def correction(robot: Robot, effects: Sequence[str | Effect]) -> ModelCorrection
     """
     n = len(robot.joint_names)
     coulomb, viscous, bias, delay = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
-    compliance, half_play, rotor = np.zeros(n), np.zeros(n), np.zeros(n)
+    compliance, half_play, rotor, offset = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
     chain = robot.chain
     effs = tuple(make_effect(e, robot) for e in effects)
     for e in effs:
@@ -192,7 +196,7 @@ def correction(robot: Robot, effects: Sequence[str | Effect]) -> ModelCorrection
             raise ValueError(f"effect {e.name!r} is not supported yet in the MPC's model; "
                              f"supported: {', '.join(SUPPORTED)}")
         if e.name == "payload":
-            chain = payload_chain(chain, e.location, float(e.mass))
+            chain = payload_chain(chain, e.location, float(e.mass), tuple(e.com))
         elif e.name == "joint_friction":
             joints, c, v = e.values(robot)
             idx = joint_index(robot, joints)
@@ -203,6 +207,8 @@ def correction(robot: Robot, effects: Sequence[str | Effect]) -> ModelCorrection
         elif e.name == "actuator_delay":
             idx = joint_index(robot, joint_locations(e, robot))
             delay[idx] = np.maximum(delay[idx], float(e.delay))
+        elif e.name == "torque_offset":
+            offset[joint_index(robot, joint_locations(e, robot))] += float(e.offset)
         elif e.name in ("joint_elasticity", "backlash"):
             idx = joint_index(robot, joint_locations(e, robot))
             rotor[idx] += float(e.rotor)
@@ -214,7 +220,7 @@ def correction(robot: Robot, effects: Sequence[str | Effect]) -> ModelCorrection
         chain = armature_chain(chain, rotor)
     corrected = robot if chain is robot.chain else Robot(robot.name, robot.params, chain)
     return ModelCorrection(corrected, coulomb, viscous, bias, delay, effs, compliance,
-                           half_play, rotor)
+                           half_play, rotor, offset)
 
 
 def transmission_resonance_hz(corr: ModelCorrection) -> np.ndarray:
@@ -271,18 +277,22 @@ def velocity_scale(robot: Robot, coulomb: np.ndarray, step: float, samples: int 
     return np.maximum(MIN_VELOCITY_SCALE, step * np.asarray(coulomb) * minv / RK4_MARGIN)
 
 
-def friction_force(coulomb: np.ndarray, viscous: np.ndarray, scale: np.ndarray) -> ca.Function:
-    """``Function(q, qd) -> -viscous qd - coulomb tanh(qd / scale)``, (n,), N m / N.
+def friction_force(coulomb: np.ndarray, viscous: np.ndarray, scale: np.ndarray,
+                   offset: np.ndarray | None = None) -> ca.Function:
+    """``Function(q, qd) -> offset - viscous qd - coulomb tanh(qd / scale)``, (n,), N m / N.
 
     Args:
         coulomb: Coulomb friction per joint, N m (N for a slide).
         viscous: viscous coefficient per joint, N m s/rad (N s/m).
         scale: velocity scale of the ``tanh``, rad/s (m/s).
+        offset: a constant generalised force per joint (``torque_offset``), default none.
 
     """
     n = len(coulomb)
     q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
     force = -ca.DM(viscous) * qd - ca.DM(coulomb) * ca.tanh(qd / ca.DM(scale))
+    if offset is not None:
+        force = force + ca.DM(offset)
     return ca.Function("friction", [q, qd], [force], ["q", "qd"], ["Q"], {"cse": True})
 
 
@@ -341,9 +351,10 @@ class CorrectedMPCPolicy:
                 "model (rigid, rotor as armature, deflection removed from the encoder) may "
                 "track worse than the nominal one", stacklevel=2)
         extra = None
-        if corr.has_friction:
+        offset = np.zeros(len(base.robot.joint_names)) if corr.offset is None else corr.offset
+        if corr.has_friction or np.any(offset):
             scale = velocity_scale(corr.robot, corr.coulomb, cfg.interval / cfg.rk4_steps)
-            extra = friction_force(corr.coulomb, corr.viscous, scale)
+            extra = friction_force(corr.coulomb, corr.viscous, scale, offset)
         reference = None
         if "target" not in base.obs_slices:
             if not callable(getattr(base, "reference", None)):

@@ -1,4 +1,4 @@
-"""Speed of the motor-side fits: ``simgap sim2real-bench --out results/perf``.
+"""Speed of the motor-side fits: ``simgap sim2real bench --out results/perf``.
 
 Two benchmarks, each against a baseline measured in the same run:
 
@@ -6,7 +6,7 @@ Two benchmarks, each against a baseline measured in the same run:
   batched C loop (:func:`~simgap.sim2real.rollout.batched_rollout`) against the per-step
   Python loop, on the same windows (the errors must agree to 1e-12).
 * ``sim2real_fit``: a joint-elasticity fit with its off-grid observers warm-started
-(:data:`~simgap.sim2real.motor_side.OBSERVER_LEAD`) against the same fit with every
+(``DiagnosisConfig.observer_lead_s``) against the same fit with every
 observer run over the whole recording, on the same recordings, interleaved and repeated (the
 machines are noisy: the ratio of medians is what to read). CPU time of one process, BLAS on
 one thread, as the diagnosis counts it. Writes ``<out>/sim2real_fit.csv`` (one row per fit)
@@ -16,8 +16,6 @@ and ``<out>/sim2real_fit.md`` (command and ratios), and prints the ratios.
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import time
 from pathlib import Path
 
@@ -33,6 +31,7 @@ from simgap.sim2real.dynamics import NominalModel
 from simgap.sim2real.recorder import record
 from simgap.sim2real.rollout import quiet_mujoco
 from simgap.sim2real.signals import prepare
+from simgap.sim2real.tables import write_rows
 
 #: (joint, stiffness, damping, rotor) of the recorded springs: a wrist and a heavy joint.
 SPRINGS = (("q4", 1e4, 20.0, 0.2), ("q2", 2e5, 300.0, 6.0))
@@ -60,7 +59,7 @@ def run_bench(out: Path, reps: int = 3, seconds: float = 20.0) -> str:
                                  **{f"fit_{n}": v for n, v in fit.parameters.items()}})
                     bar.update()
     out.mkdir(parents=True, exist_ok=True)
-    _write_csv(out / "sim2real_fit.csv", rows)
+    write_rows(out / "sim2real_fit.csv", rows)
     lines = []
     for joint, *_ in SPRINGS:
         cpu = {w: np.median([r["cpu_s"] for r in rows if r["joint"] == joint
@@ -72,18 +71,10 @@ def run_bench(out: Path, reps: int = 3, seconds: float = 20.0) -> str:
                      f"{reps}): ratio {cpu[True] / cpu[False]:.2f}; held-out gap "
                      f"{gaps[False]:.3g} vs {gaps[True]:.3g} rad")
     summary = "\n".join(lines)
-    cmd = f"simgap sim2real-bench --out {out} --reps {reps} --seconds {seconds:g}"
+    cmd = f"simgap sim2real bench --out {out} --reps {reps} --seconds {seconds:g}"
     write_text_atomic(out / "sim2real_fit.md", f"Command: `{cmd}`\n\n" + "".join(
         f"- {line}\n" for line in lines))
     return summary
-
-
-def _write_csv(path: Path, rows: list[dict[str, object]]) -> None:
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
-    writer.writeheader()
-    writer.writerows(rows)
-    write_text_atomic(path, buf.getvalue())
 
 
 def run_replay_bench(out: Path, reps: int = 5, seconds: float = 20.0) -> str:
@@ -94,7 +85,7 @@ def run_replay_bench(out: Path, reps: int = 5, seconds: float = 20.0) -> str:
     effect = Backlash(location="q3", width=0.01, rotor=0.01)
     ds = record(robot, [effect], seconds=seconds, seed=7, noise_q=1e-4, noise_qd=1e-3)
     sig = prepare(ds, NominalModel(robot))
-    horizon = int(round(rollout.HORIZON / sig.dt))
+    horizon = sig.horizon
     starts = motor_side._fit_starts(sig, horizon)
     plant = Plant(robot, (effect,))
     n_sub = rollout.substeps(plant.model, sig.dt)
@@ -117,7 +108,7 @@ def run_replay_bench(out: Path, reps: int = 5, seconds: float = 20.0) -> str:
                              "cpu_s": time.process_time() - t0})
                 errors[way] = err
     out.mkdir(parents=True, exist_ok=True)
-    _write_csv(out / "sim2real_replay.csv", rows)
+    write_rows(out / "sim2real_replay.csv", rows)
     cpu = {w: float(np.median([r["cpu_s"] for r in rows if r["way"] == w]))
            for w in ("python", "batched")}
     diff = float(np.max(np.abs(errors["python"] - errors["batched"])))
@@ -125,14 +116,13 @@ def run_replay_bench(out: Path, reps: int = 5, seconds: float = 20.0) -> str:
             f"500 Hz): Python loop {1e3 * cpu['python']:.1f} ms, batched "
             f"{1e3 * cpu['batched']:.1f} ms CPU (median of {reps}): ratio "
             f"{cpu['batched'] / cpu['python']:.2f}; largest difference {diff:.1e} rad")
-    cmd = f"simgap sim2real-bench --out {out} --reps {reps} --seconds {seconds:g}"
+    cmd = f"simgap sim2real bench --out {out} --reps {reps} --seconds {seconds:g}"
     write_text_atomic(out / "sim2real_replay.md", f"Command: `{cmd}`\n\n- {line}\n")
     return line
 
 
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``sim2real-bench``."""
-    p = subparsers.add_parser("sim2real-bench", help="speed of the motor-side fits")
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``simgap sim2real bench``."""
     p.add_argument("--out", type=Path, default=Path("results/perf"), help="output folder")
     p.add_argument("--reps", type=int, default=3)
     p.add_argument("--seconds", type=float, default=20.0)

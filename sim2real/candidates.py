@@ -1,24 +1,21 @@
-"""Every candidate explanation of a gap: each section 5 effect at each plausible location.
+"""The data types every stage of the diagnosis passes on: a :class:`Candidate` and its :class:`Fit`.
 
-A location is plausible when the effect can act there on the nominal model: joint effects
-on every controlled joint (and ``all`` for the delay and for friction, per-joint
-coefficients), payloads on every moving body whose
-point mass changes the joint forces (a body with the same origin as another one, such as
-arm6's ``ee`` and ``link6``, is one location, named by the end effector first).
+A candidate is a section 5 effect at one location (joint, body, ``all`` or ``world``); the
+registry (:mod:`simgap.sim2real.registry`) says which candidates a run has. A fit holds
+the candidate's fitted parameters with their 95 % intervals, its signature in the
+inverse-dynamics residual (residual-domain effects), its linearised design (for the
+tolerance test, :mod:`simgap.sim2real.nuisance`) and the plant that replays it.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from simgap.sim2real.signals import Signals
-
-#: Joint effects that are candidates at every controlled joint (section 5 names; backlash is
-#: fitted by simulation, :mod:`motor_side`, on selected joints only; payloads are
-#: fitted at every body, see :func:`payload_locations`).
-JOINT_EFFECTS = ("joint_friction", "sensor_bias", "actuator_delay", "backlash")
+from simgap.models.effects.base import Effect
+from simgap.sim2real.rollout import Hypothesis
 
 
 @dataclass(frozen=True)
@@ -29,35 +26,56 @@ class Candidate:
     location: str
     aliases: tuple[str, ...] = ()
 
-
-def payload_locations(sig: Signals) -> list[tuple[str, tuple[str, ...]]]:
-    """Bodies whose unit point mass moves the joint forces, merged by identical regressors."""
-    nm = sig.nominal
-    rows = np.flatnonzero(sig.train)[:: max(1, int(sig.train.sum() // 400))]
-    regs: list[tuple[str, np.ndarray]] = []
-    order = sorted(nm.bodies, key=lambda b: (not b.startswith("ee"), nm.bodies.index(b)))
-    for body in order:
-        y = nm.payload_regressor(body, sig.q[rows], sig.qd[rows], sig.a[rows]) / sig.scale
-        regs.append((body, y))
-    out: list[tuple[str, list[str]]] = []
-    for body, y in regs:
-        if np.linalg.norm(y) < 1e-9 * len(rows):
-            continue
-        for loc, aliases in out:
-            y0 = dict(regs)[loc]
-            if np.linalg.norm(y - y0) <= 1e-9 * max(np.linalg.norm(y0), 1.0):
-                aliases.append(body)
-                break
-        else:
-            out.append((body, []))
-    return [(b, tuple(a)) for b, a in out]
+    @property
+    def key(self) -> str:
+        """``effect:location``."""
+        return f"{self.effect}:{self.location}"
 
 
-def enumerate_candidates(sig: Signals) -> list[Candidate]:
-    """All candidates for the run's robot."""
-    joints = sig.nominal.robot.joint_names
-    out = [Candidate(eff, j) for eff in JOINT_EFFECTS for j in joints]
-    out.append(Candidate("actuator_delay", "all"))
-    out.append(Candidate("joint_friction", "all"))
-    out += [Candidate("payload", b, al) for b, al in payload_locations(sig)]
-    return out
+@dataclass
+class Fit:
+    """A fitted candidate.
+
+    Attributes:
+        candidate: what was fitted.
+        parameters: SI values, section 5 names (plus details such as a payload's centre).
+        identifiable: per parameter, whether the run determines it.
+        n_params: number of fitted parameters.
+        yhat: the fitted signature in the residual (T-1, n), low-passed, or ``None``
+            (a simulation-domain fit: motor-side effects, the flexible boom).
+        hypothesis: the plant to replay it.
+        effect: the effect object (location and parameters).
+        notes: what the fit found worth saying.
+        mode: a motor-side fit's link-side start mode.
+        ee_shift: what the effect moves the end effector by from the rigid ``FK(q)`` of
+            the measured ``q`` (T, 3), m, where it models that, else ``None``.
+        intervals: per parameter, its 95 % interval ``(low, high)``.
+        test: the tolerance test of a residual-domain fit (:mod:`.nuisance`): ``chi2``,
+            ``dof``, ``p`` and whether the parameters stand out against what the nominal
+            model's inertial tolerance and the noise could fit (``p``); a boom fit's
+            ``tip_gap`` (m).
+        from_ee: the fit was made on the measured end-effector position (a sensor bias).
+        nuisance: the inertial-tolerance signature fitted jointly with it (T-1, n), or
+            ``None`` (then refitted on what it leaves when needed).
+
+    """
+
+    candidate: Candidate
+    parameters: dict[str, float]
+    identifiable: dict[str, bool]
+    n_params: int
+    yhat: np.ndarray | None
+    hypothesis: Hypothesis
+    effect: Effect
+    notes: list[str] = field(default_factory=list)
+    mode: str | None = None
+    ee_shift: np.ndarray | None = None
+    intervals: dict[str, tuple[float, float]] = field(default_factory=dict)
+    test: dict[str, Any] = field(default_factory=dict)
+    from_ee: bool = False
+    nuisance: np.ndarray | None = None
+
+    @property
+    def key(self) -> str:
+        """``effect:location``."""
+        return self.candidate.key

@@ -1,17 +1,22 @@
-"""``simgap sim2real-check``: the blinded benchmark of the diagnosis.
+"""``simgap sim2real check``: the blinded benchmark on runs of simgap's own recorder.
 
 Each case draws a robot (arm6 or the rigid crane, whose boom can be hidden flexible), a
 hidden effect (type, location, magnitude), a pair of effects, or none, records a
-closed-loop run with encoder noise, and diagnoses the file told nothing else. Writes
+closed-loop run with encoder noise (:mod:`simgap.sim2real.recorder`, simgap's own effects
+library), and diagnoses the file told nothing else. The data come from the same effect
+classes the diagnosis replays, so this benchmark shows that the code agrees with itself;
+the independent one (:mod:`simgap.sim2real.independent`) is the main benchmark. Writes
 ``check.csv`` (one row per case) and ``check.md`` (confusion matrix, location accuracy,
 parameter errors, shrink) atomically after every case; a restart with the same seed and
 duration skips the cases already in ``check.csv`` (resumable).
+
+Seeds: ``0`` is the development seed earlier work tuned on; :data:`TEST_SEED` is the fresh
+one of the reported numbers.
 """
 
 from __future__ import annotations
 
-import csv
-import io
+import argparse
 import json
 import time
 from collections import Counter
@@ -28,7 +33,11 @@ from simgap.models.effects.spec import parse_spec, to_spec
 from simgap.sim2real.dataset import write_text_atomic
 from simgap.sim2real.diagnose import diagnose
 from simgap.sim2real.recorder import record
+from simgap.sim2real.tables import read_rows, write_rows
 from simgap.sim2real.truth_replay import truth_shrink
+
+#: The fresh seed of the reported numbers (tuning looked at seed 0 only).
+TEST_SEED = 2000
 
 EFFECT_TYPES = ("none", "joint_friction", "payload", "actuator_delay", "sensor_bias", "backlash",
                 "joint_elasticity", "link_elasticity")
@@ -266,40 +275,15 @@ def _per_robot(rows: list[dict[str, Any]], frac: Any) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _typed(value: str) -> Any:
-    """A CSV cell back as None, bool, int, float or str."""
-    if value == "":
-        return None
-    if value in ("True", "False"):
-        return value == "True"
-    for kind in (int, float):
-        try:
-            return kind(value)
-        except ValueError:
-            pass
-    return value
-
-
-def read_rows(path: Path, seed: int, seconds: float) -> list[dict[str, Any]]:
-    """Rows of an earlier ``check.csv`` made with ``seed`` and ``seconds`` (none if absent)."""
-    if not path.exists():
-        return []
-    with open(path, newline="") as fh:
-        rows = [{k: _typed(v) for k, v in r.items()} for r in csv.DictReader(fh)]
-    return [r for r in rows if r.get("seed") == seed and r.get("seconds") == seconds]
-
-
 def _write(rows: list[dict[str, Any]], out: Path, cases: int, seed: int,
            seconds: float) -> str:
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
-    writer.writeheader()
-    writer.writerows(rows)
-    write_text_atomic(out / "check.csv", buf.getvalue())
+    write_rows(out / "check.csv", rows)
     summary = summarise(rows)
-    cmd = f"simgap sim2real-check --cases {cases} --seed {seed} --seconds {seconds:g}"
+    cmd = f"simgap sim2real check --cases {cases} --seed {seed} --seconds {seconds:g}"
+    kind = "fresh test seed" if seed == TEST_SEED else "development seed" if seed == 0 else ""
     done = "" if len(rows) >= cases else f" ({len(rows)} of {cases} done; rerun it to resume)"
-    write_text_atomic(out / "check.md", f"Command: `{cmd}`{done}\n\n{summary}")
+    write_text_atomic(out / "check.md", f"Command: `{cmd}`{done}"
+                      + (f" ({kind})" if kind else "") + f"\n\n{summary}")
     return summary
 
 
@@ -312,7 +296,7 @@ def run_check(cases: int, seed: int, out: Path, seconds: float = 20.0, workers: 
     """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    rows = read_rows(out / "check.csv", seed, seconds)
+    rows = read_rows(out / "check.csv", seed=seed, seconds=seconds)
     have = {r["case"] for r in rows}
     todo = [k for k in range(cases) if k not in have]
     summary = summarise(rows) if rows else ""
@@ -326,3 +310,23 @@ def run_check(cases: int, seed: int, out: Path, seconds: float = 20.0, workers: 
     if rows and not summary:
         summary = _write(rows, out, cases, seed, seconds)
     return summary
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``simgap sim2real check``."""
+    p.add_argument("--cases", type=int, default=20)
+    p.add_argument("--seed", type=int, default=TEST_SEED,
+                   help=f"benchmark seed (development: 0; the fresh test seed: {TEST_SEED})")
+    p.add_argument("--seconds", type=float, default=20.0)
+    p.add_argument("--out", type=Path, default=Path("results/sim2real/check"),
+                   help="output folder (check.csv, check.md)")
+    p.add_argument("--workers", type=int, default=1, help="cases run in parallel processes")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    if args.cases < 1:
+        raise ValueError(f"--cases must be >= 1, got {args.cases}")
+    print(run_check(args.cases, args.seed, args.out, seconds=args.seconds,
+                    workers=args.workers))
+    return 0

@@ -1,4 +1,4 @@
-"""The sim-to-real commands: record, diagnose, sim2real-check, -independent, -real."""
+"""The sim-to-real commands: ``record``, ``diagnose`` and ``sim2real {check,independent,...}``."""
 
 from __future__ import annotations
 
@@ -6,11 +6,17 @@ import argparse
 import json
 from pathlib import Path
 
+#: Robots with real recordings (``sim2real/real/``).
+REAL_ROBOTS = ("panda", "kr300", "tx40")
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the sim-to-real subcommands."""
+    """Add ``record``, ``diagnose`` and the ``sim2real`` group of benchmarks."""
     p = subparsers.add_parser("record", help="record a plant run (nominal robot + effects)")
     p.add_argument("--robot", required=True, help="a load_robot name (arm6, crane)")
+    p.add_argument("--params", default=None,
+                   help="JSON object of load_robot parameters of the nominal model (default: "
+                        "the robot's defaults; the crane's rigid model {\"pcd\": 0})")
     p.add_argument("--effect", action="append", default=[],
                    help="effect SPEC name[:location][:k=v,...]; repeat for several; 'none': none")
     p.add_argument("--out", required=True, help="output .npz")
@@ -28,31 +34,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     d.add_argument("--report", default=None, help="write a Markdown/HTML report with plots here")
     d.set_defaults(func=_diagnose)
 
-    c = subparsers.add_parser("sim2real-check", help="blinded benchmark of the diagnosis")
-    c.add_argument("--cases", type=int, default=20)
-    c.add_argument("--seed", type=int, default=0)
-    c.add_argument("--seconds", type=float, default=20.0)
-    c.add_argument("--out", default="results/sim2real", help="output folder (check.csv)")
-    c.add_argument("--workers", type=int, default=1, help="cases run in parallel processes")
-    c.set_defaults(func=_check)
+    s = subparsers.add_parser("sim2real", help="the diagnosis' benchmarks")
+    group = s.add_subparsers(dest="benchmark", required=True)
 
-    from simgap.sim2real import downstream
+    c = group.add_parser("check", help="blinded benchmark on runs of simgap's own recorder")
+    from simgap.sim2real.check import add_arguments as check_arguments
 
-    w = subparsers.add_parser("sim2real-downstream",
-                              help="MPC on a plant with the nominal vs the identified model")
-    downstream.add_arguments(w)
-    w.set_defaults(func=downstream.run)
+    check_arguments(c)
 
-    from simgap.sim2real import independent_check
+    i = group.add_parser("independent",
+                         help="the main benchmark: runs made without simgap's effects or recorder")
+    from simgap.sim2real.independent.benchmark import add_arguments as independent_arguments
 
-    independent_check.add_parser(subparsers)
+    independent_arguments(i)
 
-    from simgap.sim2real import bench
-
-    bench.add_parser(subparsers)
-
-    r = subparsers.add_parser("sim2real-real",
-                              help="diagnose the real-robot recordings (Panda, KR300, TX40)")
+    r = group.add_parser("real", help="diagnose the real-robot recordings (Panda, KR300, TX40)")
     r.add_argument("robot", choices=REAL_ROBOTS + ("all",))
     r.add_argument("--data", type=Path, default=None,
                    help="the robot's source folder (default: ../shared/realdata/<folder>)")
@@ -60,9 +56,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="results folder (default: results/sim2real/real/<robot>)")
     r.set_defaults(func=_real)
 
+    from simgap.sim2real import bench, downstream
 
-#: Robots with real recordings (``sim2real/real/``).
-REAL_ROBOTS = ("panda", "kr300", "tx40")
+    w = group.add_parser("downstream",
+                         help="MPC on a plant with the nominal vs the identified model")
+    downstream.add_arguments(w)
+    w.set_defaults(func=downstream.run)
+    b = group.add_parser("bench", help="speed of the diagnosis' replays and motor-side fits")
+    bench.add_arguments(b)
 
 
 def _real(args: argparse.Namespace) -> int:
@@ -77,11 +78,9 @@ def _real(args: argparse.Namespace) -> int:
         try:
             if name == "panda":
                 kw = {"data": args.data} if args.data else {}
-                r = run_panda(args.out or DEFAULT_OUT, **kw)
-                runs = {"run": r}
+                runs = {"run": run_panda(args.out or DEFAULT_OUT, **kw)}
             else:
-                s = run_robot(name, args.data, args.out)
-                runs = {k: v["plain"] for k, v in s["runs"].items()}
+                runs = run_robot(name, args.data, args.out)["runs"]
         except (ValueError, FileNotFoundError) as err:
             print(f"error: {name}: {err}")
             return 2
@@ -92,17 +91,26 @@ def _real(args: argparse.Namespace) -> int:
 
 
 def _record(args: argparse.Namespace) -> int:
+    from simgap.models import load_robot
     from simgap.sim2real.dataset import save
-    from simgap.sim2real.diagnose import nominal_robot
     from simgap.sim2real.recorder import record
 
-    robot = nominal_robot(args.robot)  # the model the diagnosis compares with (crane: pcd=0)
+    if args.params is None:
+        params = {"pcd": 0} if args.robot == "crane" else {}
+    else:
+        try:
+            params = json.loads(args.params)
+        except json.JSONDecodeError as err:
+            raise ValueError(f"--params is not valid JSON ({err})") from None
+        if not isinstance(params, dict):
+            raise ValueError("--params must be a JSON object of load_robot parameters")
+    robot = load_robot(args.robot, **params)
     effects = tuple(e for e in args.effect if e != "none")
     ds = record(robot, effects, seconds=args.seconds, rate=args.rate, seed=args.seed,
                 noise_q=args.noise_q, noise_qd=args.noise_qd)
     path = save(ds, args.out)
     print(f"wrote {path} ({ds.n_samples} samples at {1 / ds.dt:g} Hz, "
-          f"effects {ds.meta['effects']})")
+          f"effects {ds.meta['effects']}, nominal {ds.meta['robot_params']})")
     return 0
 
 
@@ -121,15 +129,4 @@ def _diagnose(args: argparse.Namespace) -> int:
         write_report(ds, out, Path(args.report))
     print(f"{out['effect']} at {out['location']} {out['parameters']}: held-out gap "
           f"{out['gap_before']:.3g} -> {out['gap_after']:.3g} (shrink {out['shrink']:.0%})")
-    return 0
-
-
-def _check(args: argparse.Namespace) -> int:
-    from simgap.sim2real.check import run_check
-
-    if args.cases < 1:
-        raise ValueError(f"--cases must be >= 1, got {args.cases}")
-    summary = run_check(args.cases, args.seed, Path(args.out), seconds=args.seconds,
-                        workers=args.workers)
-    print(summary)
     return 0

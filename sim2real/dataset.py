@@ -1,9 +1,11 @@
 """One recorded run as a :class:`Dataset`, and its ``.npz`` file (CONTRACTS section 4).
 
-Keys: ``robot`` (() str), ``t`` (T,), ``q``/``qd``/``u`` (T, n), optional ``ee`` (T, 3) and
-``meta`` (() str, JSON). Row ``k`` holds the measurements at ``t[k]`` and the command
-applied from ``t[k]`` to ``t[k + 1]`` (zero-order hold). :func:`load` is strict: a missing
-key, a wrong shape, a non-uniform ``t`` or a NaN/inf is one ``ValueError`` naming it.
+Keys: ``robot`` (() str), ``t`` (T,), ``q``/``qd``/``u`` (T, n), optional ``ee`` (T, 3),
+``q_link`` (T, n: link-side encoders, a whole NaN column where a joint has none) and ``meta``
+(() str, JSON; ``robot_params`` in it: the nominal model's ``load_robot`` parameters). Row
+``k`` holds the measurements at ``t[k]`` and the command applied from ``t[k]`` to ``t[k + 1]``
+(zero-order hold). :func:`load` is strict: a missing key, a wrong shape, a non-uniform
+``t`` or a NaN/inf (outside a whole ``q_link`` column) is one ``ValueError`` naming it.
 :func:`save` writes atomically (temporary file, then rename) and never touches its input.
 """
 
@@ -20,7 +22,7 @@ from typing import Any
 import numpy as np
 
 REQUIRED = ("robot", "t", "q", "qd", "u")
-OPTIONAL = ("ee", "meta")
+OPTIONAL = ("ee", "q_link", "meta")
 #: Relative tolerance on the spread of ``diff(t)`` for a "uniform" time axis.
 UNIFORM_RTOL = 1e-6
 
@@ -34,7 +36,11 @@ class Dataset:
         t: (T,) uniform time axis, s.
         q, qd, u: (T, n) in ``robot.joint_names`` order.
         ee: (T, 3) measured end-effector position in the world frame, m, or ``None``.
-        meta: anything else (JSON-serialisable).
+        meta: anything else (JSON-serialisable); ``meta["robot_params"]``, if present, is
+            the object of ``load_robot`` parameters of the nominal model (see
+            :attr:`robot_params`).
+        q_link: (T, n) link-side (secondary) encoder positions, rad or m, a whole column
+            of NaN for a joint without one; ``q`` is then the motor side. ``None``: none.
 
     """
 
@@ -45,9 +51,22 @@ class Dataset:
     u: np.ndarray
     ee: np.ndarray | None = None
     meta: dict[str, Any] = field(default_factory=dict)
+    q_link: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         validate(self)
+
+    @property
+    def robot_params(self) -> dict[str, Any]:
+        """The ``load_robot`` parameters of the run's nominal model (``{}``: the defaults)."""
+        return dict(self.meta.get("robot_params") or {})
+
+    @property
+    def link_joints(self) -> np.ndarray:
+        """Columns with a link-side encoder (indices; empty without ``q_link``)."""
+        if self.q_link is None:
+            return np.zeros(0, int)
+        return np.flatnonzero(np.isfinite(self.q_link).all(axis=0))
 
     @property
     def dt(self) -> float:
@@ -62,8 +81,10 @@ class Dataset:
     def slice(self, start: int, stop: int) -> Dataset:
         """Samples ``start:stop`` as a new dataset (copies)."""
         ee = None if self.ee is None else self.ee[start:stop].copy()
+        link = None if self.q_link is None else self.q_link[start:stop].copy()
         return Dataset(self.robot, self.t[start:stop].copy(), self.q[start:stop].copy(),
-                       self.qd[start:stop].copy(), self.u[start:stop].copy(), ee, dict(self.meta))
+                       self.qd[start:stop].copy(), self.u[start:stop].copy(), ee, dict(self.meta),
+                       link)
 
 
 def validate(d: Dataset) -> None:
@@ -95,6 +116,8 @@ def validate(d: Dataset) -> None:
                              f"got {a.shape}")
     if d.ee is not None and d.ee.shape != (n_t, 3):
         raise ValueError(f"dataset: 'ee' must have shape (T={n_t}, 3), got {d.ee.shape}")
+    if d.q_link is not None:
+        _validate_link(d.q_link, q.shape)
     step = np.diff(t)
     if not (step > 0).all():
         raise ValueError("dataset: 't' must be strictly increasing")
@@ -106,6 +129,27 @@ def validate(d: Dataset) -> None:
         )
     if not isinstance(d.meta, dict):
         raise ValueError("dataset: 'meta' must be a JSON object")
+    params = d.meta.get("robot_params")
+    if params is not None and not isinstance(params, dict):
+        raise ValueError("dataset: meta 'robot_params' must be a JSON object of load_robot "
+                         f"parameters, got {type(params).__name__}")
+
+
+def _validate_link(link: Any, shape: tuple[int, ...]) -> None:
+    """``q_link``: numeric, the shape of ``q``, each column all finite or all NaN."""
+    if not isinstance(link, np.ndarray) or link.dtype.kind not in "fiu":
+        raise ValueError(f"dataset: 'q_link' must be a numeric array, got {type(link).__name__}")
+    if link.shape != shape:
+        raise ValueError(f"dataset: 'q_link' must have the shape of 'q' {shape}, got {link.shape}")
+    finite = np.isfinite(link)
+    if np.isinf(link).any():
+        raise ValueError("dataset: 'q_link' has an inf")
+    mixed = np.flatnonzero(finite.any(axis=0) & ~finite.all(axis=0))
+    if mixed.size:
+        j = int(mixed[0])
+        bad = int(np.flatnonzero(~finite[:, j])[0])
+        raise ValueError(f"dataset: 'q_link' column {j} has a NaN at sample {bad}; NaN is "
+                         "allowed only as a whole column (a joint without a link-side encoder)")
 
 
 def _scalar_str(z: Any, key: str) -> str:
@@ -140,7 +184,7 @@ def load(path: str | os.PathLike[str]) -> Dataset:
             if unknown:
                 raise ValueError(f"dataset {p.name}: unknown key(s) {unknown}")
             robot = _scalar_str(z, "robot")
-            names = ("t", "q", "qd", "u") + (("ee",) if "ee" in keys else ())
+            names = ("t", "q", "qd", "u") + tuple(k for k in ("ee", "q_link") if k in keys)
             arrays = {k: np.asarray(z[k]) for k in names}
             meta: dict[str, Any] = {}
             if "meta" in keys:
@@ -158,7 +202,8 @@ def load(path: str | os.PathLike[str]) -> Dataset:
             raise ValueError(f"dataset {p.name}: {k!r} must be numeric, got dtype {a.dtype}")
     try:
         return Dataset(robot, *(arrays[k].astype(float) for k in ("t", "q", "qd", "u")),
-                       ee=arrays["ee"].astype(float) if "ee" in arrays else None, meta=meta)
+                       ee=arrays["ee"].astype(float) if "ee" in arrays else None, meta=meta,
+                       q_link=arrays["q_link"].astype(float) if "q_link" in arrays else None)
     except ValueError as err:
         raise ValueError(f"{err} [{p.name}]") from None
 
@@ -176,6 +221,8 @@ def save(d: Dataset, path: str | os.PathLike[str]) -> Path:
     }
     if d.ee is not None:
         arrays["ee"] = d.ee
+    if d.q_link is not None:
+        arrays["q_link"] = d.q_link
     fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=".npz.tmp", dir=p.parent)
     try:
         with os.fdopen(fd, "wb") as f:

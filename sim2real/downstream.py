@@ -200,7 +200,7 @@ def _markdown(rows: Sequence[dict[str, Any]], command: str, env_id: str, episode
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The options of ``simgap sim2real-downstream`` / ``python -m simgap.sim2real.downstream``."""
+    """The options of ``simgap sim2real downstream`` / ``python -m simgap.sim2real.downstream``."""
     p.add_argument("specs", nargs="*", default=list(DEFAULT_SPECS), help="hidden effect SPECs")
     p.add_argument("--env", default="simgap/Arm6Track-v0")
     p.add_argument("--episodes", type=int, default=3)
@@ -223,7 +223,7 @@ def run(args: argparse.Namespace) -> int:
               f"nominal {r['err_nominal_mm']:.3f}, identified {r['err_identified_mm']:.3f}, "
               f"true {r['err_true_mm']:.3f} ({r['cpu_s']:.0f} s CPU)", flush=True)
     out = Path(args.out)
-    command = (f"simgap sim2real-downstream {' '.join(args.specs)} --env {args.env} "
+    command = (f"simgap sim2real downstream {' '.join(args.specs)} --env {args.env} "
                f"--episodes {args.episodes} --seed {args.seed} --out {args.out}")
     write_text_atomic(out / "downstream.csv", _csv(rows))
     write_text_atomic(out / "downstream.md",

@@ -3,8 +3,10 @@
 The candidate exists when the nominal model is the rigid crane (``pcd=0``). For each k,
 the k-PCD model's ``alpha``, ``beta`` (per plane) and PCD locations are fitted by
 :func:`simgap.models.crane.identify.fit_pcd_model` on the gripper trajectory ``ee`` of the
-first :data:`FIT_FRACTION` of the run (decimated to :data:`FIT_RATE`); without ``ee`` the
-model keeps the nominal beam's defaults and its parameters are flagged non-identifiable.
+first ``cfg.pcd_fit_fraction`` of the run (decimated to ``cfg.pcd_fit_rate``); without
+``ee`` the model keeps the nominal beam's defaults and its parameters are flagged
+non-identifiable. The static tip compliance's 95 % interval comes from the fit's
+linearised covariance.
 
 The PCD joints are not measured. An observer gives their state: the k-PCD model driven by
 the recorded commands plus a stiff PD that pulls ``q1 q2 q3`` onto the measurements (the
@@ -24,21 +26,10 @@ import numpy as np
 from simgap.models.crane import identify
 from simgap.models.effects.link_elasticity import ELASTIC_LINK, LinkElasticity
 from simgap.models.robot import Robot
-from simgap.sim2real.candidates import Candidate
+from simgap.sim2real.candidates import Candidate, Fit
 from simgap.sim2real.dataset import Dataset
-from simgap.sim2real.fit import Fit
 from simgap.sim2real.rollout import Hypothesis, substeps
 from simgap.sim2real.signals import Signals, forward_kinematics
-
-#: PCD counts whose gap the diagnosis reports (k = 0 is the rigid nominal model).
-PCD_COUNTS = (0, 1, 2)
-#: Share of the run (from its start) the ``ee`` fit uses; the rest is the held-out tip data.
-FIT_FRACTION = 0.4
-#: Sample rate the fitted part is decimated to, Hz; function evaluations per fit.
-FIT_RATE = 100.0
-MAX_NFEV = 15
-#: Bandwidth of the observer's joint tracking, rad/s (``identify.replay``'s default).
-TRACK = 20.0
 
 
 def applicable(robot: Robot) -> bool:
@@ -57,7 +48,7 @@ def _run(ds: Dataset, stop: int, step: int) -> identify.Run:
     return identify.Run(ds.t[sl], ds.u[sl], ds.q[sl], ds.qd[sl], ds.ee[sl])
 
 
-def observe(robot: Robot, ds: Dataset, track: float = TRACK,
+def observe(robot: Robot, ds: Dataset, track: float = 20.0,
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Observer ``(qpos (T, nq), qvel (T, nv), ee (T, 3), tracking force (T, n))``.
 
@@ -104,18 +95,45 @@ class PcdFit:
 
 def fit_pcd(sig: Signals, k: int) -> PcdFit:
     """The k-PCD model of the run's crane (k >= 0), fitted on ``ee`` when the file has it."""
+    cfg = sig.cfg
     ds = sig.dataset
     robot = sig.nominal.robot
     params = _base_params(robot)
-    stop = int(FIT_FRACTION * ds.n_samples)
-    step = max(1, int(round(1.0 / (FIT_RATE * ds.dt))))
+    stop = int(cfg.pcd_fit_fraction * ds.n_samples)
+    step = max(1, int(round(1.0 / (cfg.pcd_fit_rate * ds.dt))))
     fitted = ds.ee is not None and k > 0
     if fitted:
-        model, summary = identify.fit_pcd_model(params, k, _run(ds, stop, step), MAX_NFEV)
+        model, summary = identify.fit_pcd_model(params, k, _run(ds, stop, step),
+                                                cfg.pcd_max_nfev)
     else:
         model = identify._model(params, k, None)
         summary = {"k": k, "nfev": 0}
-    qpos, qvel, ee, force = observe(model, ds)
+    return _pcd_fit(sig, model, k, summary, fitted)
+
+
+def pcd_model(sig: Signals, parameters: dict) -> Robot:
+    """The k-PCD crane of a fitted result's ``parameters``.
+
+    They hold ``pcds`` (k), ``alpha_i`` and ``beta_i`` (2 k each) and ``s_i`` (k).
+    """
+    k = int(parameters["pcds"])
+    theta = np.r_[np.log([parameters[f"alpha_{i + 1}"] for i in range(2 * k)]),
+                  np.log([parameters[f"beta_{i + 1}"] for i in range(2 * k)]),
+                  [parameters[f"s_{i + 1}"] for i in range(k)]]
+    return identify._model(_base_params(sig.nominal.robot), k, theta)
+
+
+def replay_pcd(sig: Signals, parameters: dict) -> PcdFit:
+    """A fitted k-PCD model (its ``parameters``) replayed on ``sig``'s run, with its observer."""
+    k = int(parameters["pcds"])
+    return _pcd_fit(sig, pcd_model(sig, parameters), k, {"k": k, "nfev": 0}, True)
+
+
+def _pcd_fit(sig: Signals, model: Robot, k: int, summary: dict, fitted: bool) -> PcdFit:
+    ds = sig.dataset
+    robot = sig.nominal.robot
+    stop = int(sig.cfg.pcd_fit_fraction * ds.n_samples)
+    qpos, qvel, ee, force = observe(model, ds, sig.cfg.pcd_track)
     tip = None
     if ds.ee is not None:
         err = np.linalg.norm(ee[stop:] - ds.ee[stop:], axis=1)
@@ -139,10 +157,13 @@ def fit_pcd(sig: Signals, k: int) -> PcdFit:
     damping = float(beta[0]) if k == 1 else float(np.mean(beta[0::2]))
     parameters = {"stiffness": stiffness, "damping": damping, "pcd": s_eq,
                   "tip_compliance": compliance, "pcds": k}
+    parameters.update({f"alpha_{i + 1}": float(a) for i, a in enumerate(alpha)})
+    parameters.update({f"beta_{i + 1}": float(b) for i, b in enumerate(beta)})
+    parameters.update({f"s_{i + 1}": float(x) for i, x in enumerate(pos)})
     # Static tip compliance is what the gripper data pins down; stiffness and location
     # trade off along it, and the 2 % modal damping barely changes a 0.1 s prediction.
-    ident = {"stiffness": False, "damping": False, "pcd": False, "tip_compliance": fitted,
-             "pcds": True}
+    ident = {key: False for key in parameters}
+    ident.update(tip_compliance=fitted, pcds=True)
     eff = LinkElasticity(stiffness=stiffness, damping=damping, pcd=s_eq)
     hyp = Hypothesis(label=f"link_elasticity:{ELASTIC_LINK}:pcd={k}", robot=model,
                      hidden=(qpos, qvel))
@@ -151,10 +172,28 @@ def fit_pcd(sig: Signals, k: int) -> PcdFit:
     # The deflection the model puts on the gripper: what an encoder offset is tested against.
     shift = ee - forward_kinematics(sig.nominal, ds.q) if ds.ee is not None else None
     fit = Fit(cand, parameters, ident, 5 * k, yhat, hyp, eff, ee_shift=shift)
+    fit.intervals["tip_compliance"] = _compliance_interval(summary, k, length, compliance)
+    fit.test["tip_gap"] = tip
     if not fitted:
         fit.notes.append("no ee column: the PCD model keeps the nominal beam's stiffness and "
                          "damping (not identifiable from q, qd, u alone here)")
     return PcdFit(k, fit, summary, tip)
+
+
+def _compliance_interval(summary: dict, k: int, length: float, compliance: float,
+                         ) -> tuple[float, float]:
+    """95 % interval of the static tip compliance from the PCD fit's covariance (delta method)."""
+    if "theta_cov" not in summary:
+        return (0.0, float("inf"))
+    theta = np.asarray(summary["theta"], float)
+    cov = np.asarray(summary["theta_cov"], float)
+    alpha_v = np.exp(theta[0:2 * k:2])
+    s = theta[4 * k:]
+    grad = np.zeros(theta.size)
+    grad[0:2 * k:2] = -(length - s) ** 2 / alpha_v
+    grad[4 * k:] = -2.0 * (length - s) / alpha_v
+    sd = float(np.sqrt(max(grad @ cov @ grad, 0.0)))
+    return (max(compliance - 1.96 * sd, 0.0), compliance + 1.96 * sd)
 
 
 def equivalent_stiffness(parameters: dict, pcd: float) -> float:

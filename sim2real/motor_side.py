@@ -6,42 +6,43 @@ puts it (on the motor: play centred, spring relaxed) is wrong from its first ste
 window's link side starts from an estimate:
 
 * ``observer``: the hypothesis plant run through the whole recording on the recorded
-  commands, its controlled (motor) joints pulled a fraction :data:`OBSERVER_GAIN` of the way
+  commands, its controlled (motor) joints pulled a fraction ``cfg.observer_gain`` of the way
   onto the measured ``q, qd`` every sample; the link side follows through the coupling.
   Good where the link is light or floats in the play (wrist joints).
 * ``preroll``: at each window start, the link is tried at each loaded equilibrium
   (backlash: pressed against either end of the play; elasticity: the spring deflected so
   that motor and link accelerate alike), each candidate is replayed open loop over the
-  :data:`PREROLL` s before the window, and the one that best follows the measured encoders
+  ``cfg.preroll_s`` s before the window, and the one that best follows the measured encoders
   gives the link's offset from the motor. Good where the coupling carries a heavy load,
   whose small contact penetration (or deflection) the noisy encoder cannot pin.
 * ``hybrid``: the same choice with the observer's estimate as one more candidate.
 
 The parameters (log scale) minimise a Cauchy-robust cost (a burst of rattle that no model
-replays weighs little) of the open-loop position errors of :data:`FIT_WINDOWS` training
-windows of :data:`~simgap.sim2real.rollout.HORIZON` s (the first :data:`SETTLE` s skipped):
+replays weighs little) of the open-loop position errors of ``cfg.fit_windows`` training
+windows of ``cfg.horizon_s`` (the first ``cfg.settle_s`` skipped):
 the best point of a grid and a bounded line search on the first parameter (width,
 stiffness) from it, in each mode, then ``scipy.optimize.least_squares`` on all in the mode
 kept: the one whose training windows' mean squared error (the diagnosis' gap) is least after
-its line searches, leaving out the :data:`TRIM` of the windows that even the best mode
+its line searches, leaving out the ``cfg.trim`` of the windows that even the best mode
 predicts worst (an observer-started replay of a wrist's play can have a minimum in the width
-far sharper than the grid: 0.96e-4 rad at the true width, 5.2e-4 at the nearest grid point in
-sim2real-check case 67). Backlash starts from the rotor guess :data:`ROTOR_GUESS`; on a heavy
-joint whose play that leaves poorly replayed (:data:`HEAVY_RETRY`) it is solved again from a
-grid over that and :data:`ROTOR_FRACTION` of the joint's inertia, with a line search on the
-rotor too, and the better replay of the fit windows is kept.
-A spring's rotor is held where its motor mode stays below :data:`MOTOR_MODE_NYQUIST` of the
+far sharper than the grid). Backlash starts from the rotor guess ``cfg.rotor_guess``; on a
+heavy joint whose play that leaves poorly replayed (``cfg.heavy_retry``) it is solved again
+from a grid over that and ``cfg.rotor_fraction`` of the joint's inertia, with a line search
+on the rotor too, and the better replay of the fit windows is kept.
+A spring's rotor is held where its motor mode stays below ``cfg.motor_mode_nyquist`` of the
 encoder's Nyquist frequency. Off the grid a spring's observer is warm-started
-(:data:`OBSERVER_LEAD`); every replayed point is remembered, none is replayed twice, and a
+(``cfg.observer_lead_s``); every replayed point is remembered, none is replayed twice, and a
 whole-run observer is shared by the modes and line searches that reach the same point. The
 heavy-rotor retry line-searches only in the light solve's mode and the one its grid favours.
 Cost: the observer is a per-sample Python loop around ``mj_step`` (it pulls the state onto
 every measurement); the pre-rolls and the fit windows' replays run batched in MuJoCo's C loop
 (:func:`~simgap.sim2real.rollout.batched_rollout`).
-A parameter is flagged non-identifiable when its linearised standard error (windows counted
-as the independent observations) exceeds :data:`MAX_REL_SE` (relative); a play's width also
-when halving or doubling it leaves the fit windows' error within :data:`WIDTH_PROFILE` times
-the fit's (the linearised error sees only the curvature at the fit, not a flat valley).
+Each parameter gets a 95 % interval from the linearised error (windows counted as the
+independent observations); it is flagged non-identifiable when that interval reaches
+further than ``cfg.max_rel_halfwidth`` from it; a play's width also when halving or doubling
+it leaves the fit windows' error within ``cfg.width_profile`` times the fit's (the
+linearised error sees only the curvature at the fit, not a flat valley). Every setting is a
+:class:`~simgap.sim2real.config.DiagnosisConfig` field, read from ``sig.cfg``.
 """
 
 from __future__ import annotations
@@ -56,11 +57,8 @@ import scipy.optimize
 from simgap.models.effects import Backlash, Plant
 from simgap.models.effects.base import Effect
 from simgap.models.effects.joint_elasticity import JointElasticity
-from simgap.sim2real.candidates import Candidate
-from simgap.sim2real.fit import Fit
+from simgap.sim2real.candidates import Candidate, Fit
 from simgap.sim2real.rollout import (
-    DIVERGED,
-    HORIZON,
     Hypothesis,
     batched_rollout,
     cached_plant,
@@ -74,76 +72,7 @@ from simgap.sim2real.rollout import (
 )
 from simgap.sim2real.signals import Signals
 
-#: Fraction of the measured-minus-observer state the observer adds every sample.
-OBSERVER_GAIN = 0.3
-#: Open-loop replay before each window that picks the link's start state, s.
-PREROLL = 0.05
-#: Joint elasticity, off the grid (the line searches and the least-squares refinement): the
-#: observer runs only this long (s, plus :data:`PREROLL`) before each fit window, started from
-#: the nearest whole-run observer's state. The spring's damping and the pull on the motor
-#: make the link's error decay (sim2real-check case 156's q3 spring: the fit windows' robust
-#: cost within 2 % of the whole-run observer's, one and a half grid steps off). The saving is
-#: small: ``simgap sim2real-bench`` (results/perf/sim2real_fit.md) measured a spring fit's CPU
-#: at 0.82-1.09 of the whole-run observers' (``fit_joint_elasticity(warm_start=False)``).
-#: Not for gear play: a link floating in its play keeps the start's error until it hits a
-#: stop (the same case's q3 play: a cost that hardly moved with the width).
-OBSERVER_LEAD = 0.2
-#: Training windows the fits replay.
-FIT_WINDOWS = 40
-#: Backlash widths of the starting grid, rad or m; the rotor guess, kg m^2 or kg.
-WIDTH_GRID = tuple(np.geomspace(5e-4, 0.1, 11))
-ROTOR_GUESS = 0.01
-#: A second rotor guess, as a fraction of the joint's nominal inertia, where that is over
-#: :data:`ROTOR_SPREAD` times :data:`ROTOR_GUESS` away (a geared motor's reflected inertia is
-#: a few % of a heavy joint's: the least-squares refinement does not walk there from 0.01;
-#: sim2real-independent cases 16 and 54, rotors of 3.3 and 5.6 kg m^2 on arm6 q1 and q3, were
-#: fitted at 0.01 and not named); the rotor's upper bound is the larger of 10 and the joint's
-#: inertia.
-ROTOR_FRACTION = 0.03
-ROTOR_SPREAD = 3.0
-#: The heavy-rotor start is tried only when the light one leaves over this share of the
-#: nominal model's mean squared error on the fit windows (a play it fits, as in every
-#: sim2real-check case, costs nothing more).
-HEAVY_RETRY = 0.5
-#: Joint elasticity grid: natural frequencies of the link on the spring (Hz), damping ratios
-#: and rotor as a fraction of the link's inertia.
-ELASTIC_FREQS = tuple(np.geomspace(2.0, 80.0, 9))
-ELASTIC_ZETAS = (0.05,)
-ELASTIC_ROTOR_FRACTIONS = (0.02, 0.15)
-#: Line search on the first parameter (log tolerance, iterations), then function
-#: evaluations of the ``least_squares`` refinement (each replays every fit window).
-LINE_XATOL = 0.01
-LINE_ITER = 10
-MAX_NFEV = 6
-#: A fitted spring's motor mode (the rotor against the held link, ``sqrt(stiffness /
-#: rotor)``) is kept below this fraction of the Nyquist frequency (the rotor raised to hold
-#: it there). A mode the encoder cannot resolve fits the sample-to-sample jitter of a motor
-#: rattling in gear play: sim2real-check cases 24, 90, 131 and 150 (500 Hz, q1 and q3 play)
-#: were named springs with the mode at 246-253 Hz (90 and 131 are now named gear play);
-#: every true spring of both benchmarks sits below 71 Hz.
-MOTOR_MODE_NYQUIST = 0.8
-#: A parameter whose relative standard error exceeds this is flagged non-identifiable.
-MAX_REL_SE = 0.15
-#: A play's width is also flagged when one half or twice as wide, in the mode kept, replays
-#: the fit windows within this factor of the same mean squared error: a profile of the
-#: cost, where the linearised error only sees its curvature at the fit. On the 19 gear
-#: plays named in sim2real-check, the widths 41-97 % off (rattling q1 and q3: cases 14,
-#: 24, 80, 90, 131, 156) gave 0.997-1.525; every one within 2 % (q2, q4, q5, q6), 3.3-1300;
-#: an 8 s run of a q2 play (``test_backlash_width_is_recovered_and_the_gap_shrinks``, 3 %
-#: off), 1.92.
-WIDTH_PROFILE = 1.7
-#: Largest contact penetration / spring deflection the equilibrium search tries, in units of
-#: the joint's torque limit over the stiffness (elasticity) or rad / m (backlash).
-MAX_PENETRATION = 0.05
 MODES = ("observer", "preroll", "hybrid")
-#: Share of the fit windows that no mode predicts well (a burst of rattle) left out when
-#: the mode is chosen.
-TRIM = 0.1
-#: Smallest Cauchy loss scale, rad or m (about an encoder's noise).
-SCALE_FLOOR = 1e-5
-#: The fits skip the run's first seconds: a recording may start with the link in the middle
-#: of the play or the spring relaxed, a transient no window start estimate captures.
-SETTLE = 0.5
 
 
 @dataclass(frozen=True)
@@ -166,28 +95,31 @@ def _sides(plant: Plant, joint: str) -> _Sides:
 
 def _inputs(sig: Signals, base: Hypothesis | None) -> tuple[np.ndarray, np.ndarray]:
     """The commands as ``base``'s delays shift them, and ``base``'s encoder offsets."""
-    u = shifted_inputs(sig.dataset.u, None if base is None else base.shift)
+    u = shifted_inputs(sig.dataset.u, None if base is None else base.shift,
+                       None if base is None else base.u_add)
     bias = np.zeros(sig.n) if base is None or base.bias is None else base.bias
     return u, bias
 
 
-def observe(plant: Plant, sig: Signals, gain: float = OBSERVER_GAIN,
+def observe(plant: Plant, sig: Signals, gain: float | None = None,
             base: Hypothesis | None = None,
             warm: tuple[tuple[np.ndarray, np.ndarray], np.ndarray] | None = None,
             ) -> tuple[np.ndarray, np.ndarray]:
     """Observer state ``(qpos (T, nq), qvel (T, nv))`` of ``plant`` along the run.
 
-    Every sample the controlled joints are moved ``gain`` of the way onto the measured
+    Every sample the controlled joints are moved ``gain`` (default ``cfg.observer_gain``)
+    of the way onto the measured
     ``q, qd`` (minus ``base``'s encoder offsets), then the plant steps on the recorded ``u``
     (shifted by ``base``'s delays); a diverged state restarts at the measurements with the
     link sides on their motors.
 
     ``warm``: ``(reference, rows)``, the observer of a neighbouring hypothesis (same state
     layout) and the rows whose state is wanted. The observer then runs only over the
-    :data:`OBSERVER_LEAD` s (plus :data:`PREROLL`) before each row, started from the
+    ``cfg.observer_lead_s`` s (plus ``cfg.preroll_s``) before each row, started from the
     reference's state there; every other row is the reference's.
     """
-    ds = sig.dataset
+    ds, cfg = sig.dataset, sig.cfg
+    gain = cfg.observer_gain if gain is None else gain
     u, bias = _inputs(sig, base)
     q_meas = ds.q - bias
     m, d = plant.model, plant.data
@@ -208,7 +140,7 @@ def observe(plant: Plant, sig: Signals, gain: float = OBSERVER_GAIN,
     else:
         (ref_q, ref_v), rows = warm
         qpos[:], qvel[:] = ref_q, ref_v
-        segments = _segments(rows, int(round((OBSERVER_LEAD + PREROLL) / sig.dt)))
+        segments = _segments(rows, int(round((cfg.observer_lead_s + cfg.preroll_s) / sig.dt)))
     for a, b in segments:
         mujoco.mj_resetData(m, d)
         if warm is None:
@@ -308,7 +240,7 @@ def link_states(sig: Signals, plant: Plant, joint: str, starts: np.ndarray, mode
     m, d = plant.model, plant.data
     qi = plant.qpos_idx
     n_sub = substeps(m, sig.dt)
-    pre = max(1, int(round(PREROLL / sig.dt)))
+    pre = max(1, int(round(sig.cfg.preroll_s / sig.dt)))
     u, bias = _inputs(sig, base)
     qf = sig.qf - bias
     out_q, out_v = np.zeros((sig.qf.shape[0], m.nq)), np.zeros((sig.qf.shape[0], m.nv))
@@ -361,16 +293,19 @@ def link_states(sig: Signals, plant: Plant, joint: str, starts: np.ndarray, mode
 
 
 def _fit_starts(sig: Signals, horizon: int) -> np.ndarray:
+    cfg = sig.cfg
     starts = window_starts(sig, sig.train, horizon)
-    starts = starts[starts * sig.dt >= SETTLE]
-    if len(starts) > FIT_WINDOWS:
-        starts = starts[np.linspace(0, len(starts) - 1, FIT_WINDOWS).astype(int)]
+    starts = starts[starts * sig.dt >= cfg.settle_s]
+    if len(starts) > cfg.fit_windows:
+        starts = starts[np.linspace(0, len(starts) - 1, cfg.fit_windows).astype(int)]
     return starts
 
 
 def _all_starts(sig: Signals, horizon: int) -> np.ndarray:
-    """Every training and held-out window start (the rows the diagnosis replays from)."""
-    return np.union1d(window_starts(sig, sig.train, horizon), window_starts(sig, sig.test, horizon))
+    """Every training, validation and test window start (the rows the diagnosis replays from)."""
+    return np.union1d(np.union1d(window_starts(sig, sig.train, horizon),
+                                 window_starts(sig, sig.val, horizon)),
+                      window_starts(sig, sig.test, horizon))
 
 
 class _Problem:
@@ -383,18 +318,18 @@ class _Problem:
         self.sig, self.joint, self.build, self.loaded = sig, joint, build, loaded
         #: parameters of a fitted effect that its build holds at a bound, and why
         self.pinned = pinned or (lambda eff: {})
-        #: off-grid observers warm-started (see :data:`OBSERVER_LEAD`)
+        #: off-grid observers warm-started (see ``cfg.observer_lead_s``)
         self.warm_start = warm_start
         #: a first effect this one is fitted on top of (its effects go into the plant first)
         self.base = Hypothesis() if base is None else base
-        self.horizon = int(round(HORIZON / sig.dt))
+        self.horizon = sig.horizon
         self.starts = _fit_starts(sig, self.horizon)
         self.size = len(self.starts) * self.horizon * sig.n
         self._last: tuple[tuple[float, ...], Plant, tuple[np.ndarray, np.ndarray] | None] | None
         self._last = None
         nominal = rollout_errors(sig, self.base, self.starts, self.horizon)
         #: Cauchy loss scale, rad or m: the nominal model's median error on the fit windows.
-        self.scale = max(float(np.median(np.abs(nominal))), SCALE_FLOOR)
+        self.scale = max(float(np.median(np.abs(nominal))), sig.cfg.scale_floor)
         #: the nominal (or base) model's mean squared error on the fit windows
         self.nominal_mse = float(np.mean(nominal ** 2))
         self._grid_memo: dict[tuple[tuple[float, ...], str], np.ndarray] = {}
@@ -409,7 +344,7 @@ class _Problem:
         """The hypothesis at log parameters ``x``, link sides started in ``mode``.
 
         ``exact=False`` (only for the fit windows): the observer is warm-started from the
-        nearest whole-run one (see :data:`OBSERVER_LEAD`).
+        nearest whole-run one (see ``cfg.observer_lead_s``).
         """
         eff = self.build(np.exp(x))
         key = tuple(np.round(x, 12))
@@ -461,7 +396,7 @@ class _Problem:
         """Open-loop errors of the fit windows at ``x`` in ``mode``, flattened.
 
         Off the grid the observer may be warm-started (``exact=False``, see
-        :data:`OBSERVER_LEAD`). A point already replayed is not replayed again (a line
+        ``cfg.observer_lead_s``). A point already replayed is not replayed again (a line
         search's best point, the refinement's start).
         """
         key = (tuple(np.round(x, 12)), mode)
@@ -473,7 +408,7 @@ class _Problem:
         try:
             hyp = self.hypothesis(x, mode, self.starts, exact)
         except ValueError:  # parameters the effect rejects (a spring too stiff to step)
-            r = np.full(self.size, DIVERGED)
+            r = np.full(self.size, self.sig.cfg.diverged)
         else:
             r = rollout_errors(self.sig, hyp, self.starts, self.horizon).ravel()
         if not exact:
@@ -490,13 +425,13 @@ def _robust_cost(r: np.ndarray, scale: float) -> float:
     return float(np.sum(scale**2 * np.log1p((r / scale) ** 2)))
 
 
-def _pick_mode(per_mode: dict[str, tuple[float, np.ndarray, np.ndarray]]) -> str:
+def _pick_mode(per_mode: dict[str, tuple[float, np.ndarray, np.ndarray]], trim: float) -> str:
     """The mode the diagnosis' plain RMS gap favours, on the windows some mode predicts.
 
-    (A burst of rattle that none follows is left out: :data:`TRIM`.)
+    (A burst of rattle that none follows is left out: the ``trim`` share of the windows.)
     """
     best_any = np.min([per_mode[md][1] for md in MODES], axis=0)
-    keep = best_any <= np.quantile(best_any, 1.0 - TRIM)
+    keep = best_any <= np.quantile(best_any, 1.0 - trim)
     return min(MODES, key=lambda md: float(np.mean(per_mode[md][1][keep])))
 
 
@@ -510,7 +445,7 @@ def _solve(problem: _Problem, grid: Sequence[np.ndarray], lower: np.ndarray,
     mode an earlier solve of the same problem kept), only in it and in the one the grid
     favours.
     """
-    scale = problem.scale
+    scale, cfg = problem.scale, problem.sig.cfg
     # per mode: the grid point of least robust cost, and its plain sum of squares there
     per_window = problem.horizon * problem.sig.n
     per_mode: dict[str, tuple[float, np.ndarray, np.ndarray]] = {}
@@ -535,7 +470,7 @@ def _solve(problem: _Problem, grid: Sequence[np.ndarray], lower: np.ndarray,
         pad = 0.25 * (max(values) - min(values)) + 0.25
         searches.append((second, lambda x0: (min(values) - pad, max(values) + pad)))
     searched = MODES if prior_mode is None else tuple(
-        md for md in MODES if md in (prior_mode, _pick_mode(per_mode)))
+        md for md in MODES if md in (prior_mode, _pick_mode(per_mode, cfg.trim)))
     for md in searched:
         for k, bounds in searches:
             cost0, _, xg = per_mode[md]
@@ -549,7 +484,7 @@ def _solve(problem: _Problem, grid: Sequence[np.ndarray], lower: np.ndarray,
             lo, hi = bounds(x0)
             line = scipy.optimize.minimize_scalar(
                 along, bounds=(max(lo, lower[k]), min(hi, upper[k])),
-                method="bounded", options={"xatol": LINE_XATOL, "maxiter": LINE_ITER})
+                method="bounded", options={"xatol": cfg.line_xatol, "maxiter": cfg.line_iter})
             if line.fun < cost0:
                 x1 = x0.copy()
                 x1[k] = float(line.x)
@@ -558,14 +493,14 @@ def _solve(problem: _Problem, grid: Sequence[np.ndarray], lower: np.ndarray,
                                 x1)
     # The mode is the one the diagnosis' plain RMS gap favours; the parameters are the
     # robust cost's.
-    mode = _pick_mode(per_mode)
+    mode = _pick_mode(per_mode, cfg.trim)
     best = (per_mode[mode][0], per_mode[mode][2], mode)
     x0 = np.clip(best[1], lower + 1e-9, upper - 1e-9)
     if problem.warm_start and mode != "preroll":  # whole-run: the refinement's warm start
         problem.grid_residual(x0, mode)
     sol = scipy.optimize.least_squares(problem.residual, x0, args=(mode,), method="trf",
                                        bounds=(lower, upper), diff_step=0.03, x_scale=1.0,
-                                       max_nfev=MAX_NFEV, loss="cauchy", f_scale=scale)
+                                       max_nfev=cfg.max_nfev, loss="cauchy", f_scale=scale)
     refined = _robust_cost(sol.fun, scale) < best[0]
     x = sol.x if refined else x0
     mse = float(np.mean(sol.fun ** 2)) if refined else float(np.mean(per_mode[mode][1]))
@@ -597,8 +532,11 @@ def _width_profile(problem: _Problem, x: np.ndarray, mode: str) -> float:
 
 def _finish(problem: _Problem, cand: Candidate, names: Sequence[str], x: np.ndarray,
             mode: str, info: dict[str, object]) -> Fit:
+    cfg = problem.sig.cfg
     se = np.asarray(info["se_log"], float)
-    ident = {k: bool(np.isfinite(e) and e <= MAX_REL_SE) for k, e in zip(names, se, strict=True)}
+    # 95 % intervals in log space: about +-1.96 se relative
+    ident = {k: bool(np.isfinite(e) and 1.96 * e <= cfg.max_rel_halfwidth)
+             for k, e in zip(names, se, strict=True)}
     hyp = problem.hypothesis(x, mode, _all_starts(problem.sig, problem.horizon))
     profile = _width_profile(problem, x, mode) if cand.effect == "backlash" else None
     # the effect's own values: its build may hold one at a bound (a spring's rotor)
@@ -606,6 +544,9 @@ def _finish(problem: _Problem, cand: Candidate, names: Sequence[str], x: np.ndar
     pinned = problem.pinned(hyp.effects[-1])
     ident.update({k: False for k in pinned})
     fit = Fit(cand, values, ident, len(names), None, hyp, hyp.effects[-1], mode=mode)
+    fit.intervals = {k: (values[k] * float(np.exp(-1.96 * e)), values[k] * float(np.exp(1.96 * e)))
+                     if np.isfinite(e) and e < 10.0 else (0.0, float("inf"))
+                     for k, e in zip(names, se, strict=True)}
     fit.notes.append(
         f"{cand.effect} on {cand.location}: the encoder reads the motor side; the link side "
         f"starts each replay window from a {mode} estimate (see sim2real/motor_side.py)"
@@ -615,9 +556,9 @@ def _finish(problem: _Problem, cand: Candidate, names: Sequence[str], x: np.ndar
     for k in names:
         if not ident[k] and k not in pinned:
             fit.notes.append(f"{cand.effect}:{cand.location}: {k} is not identifiable from this "
-                             "run (its relative standard error exceeds "
-                             f"{MAX_REL_SE:.0%})")
-    if profile is not None and profile < WIDTH_PROFILE and ident["width"]:
+                             "run (its 95 % interval reaches further than "
+                             f"{cfg.max_rel_halfwidth:.0%} from it)")
+    if profile is not None and profile < cfg.width_profile and ident["width"]:
         ident["width"] = False
         fit.notes.append(f"{cand.effect}:{cand.location}: width is not identifiable from this "
                          f"run: a play half or twice as wide replays the fit windows with "
@@ -633,13 +574,14 @@ def _check_joint(sig: Signals, joint: str) -> None:
 
 def _backlash_problem(sig: Signals, joint: str, base: Hypothesis | None = None) -> _Problem:
     _check_joint(sig, joint)
+    cfg = sig.cfg
 
     def build(p: np.ndarray) -> Effect:
         return Backlash(location=joint, width=float(p[0]), rotor=float(p[1]))
 
     def loaded(eff: Effect) -> list[tuple[float, float]]:
         half = 0.5 * eff.width
-        return [(half, half + MAX_PENETRATION), (-half - MAX_PENETRATION, -half)]
+        return [(half, half + cfg.max_penetration), (-half - cfg.max_penetration, -half)]
 
     return _Problem(sig, joint, build, loaded, base)
 
@@ -650,17 +592,20 @@ def fit_backlash(sig: Signals, joint: str, base: Hypothesis | None = None) -> Fi
     With ``base`` (a first effect's hypothesis), the play is fitted on top of it and the
     fit's hypothesis replays both.
     """
+    cfg = sig.cfg
     problem = _backlash_problem(sig, joint, base)
     inertia = _link_inertia(sig, joint)
-    lower = np.log([WIDTH_GRID[0] / 2, 1e-4])
-    upper = np.log([WIDTH_GRID[-1] * 2, max(10.0, inertia)])
-    x, mode, info = _solve(problem, [np.log([w, ROTOR_GUESS]) for w in WIDTH_GRID], lower, upper)
-    heavy = ROTOR_FRACTION * inertia
-    if heavy > ROTOR_SPREAD * ROTOR_GUESS and info["mse"] > HEAVY_RETRY * problem.nominal_mse:
+    lower = np.log([cfg.width_grid[0] / 2, 1e-4])
+    upper = np.log([cfg.width_grid[-1] * 2, max(10.0, inertia)])
+    x, mode, info = _solve(problem, [np.log([w, cfg.rotor_guess]) for w in cfg.width_grid],
+                           lower, upper)
+    heavy = cfg.rotor_fraction * inertia
+    if (heavy > cfg.rotor_spread * cfg.rotor_guess
+            and info["mse"] > cfg.heavy_retry * problem.nominal_mse):
         # the light rotor replays the fit windows poorly: start again from a heavy one, with a
         # line search on the rotor (in the light solve's mode and the heavy grid's), and keep
         # whichever replays them better
-        grid = [np.log([w, r]) for r in (ROTOR_GUESS, heavy) for w in WIDTH_GRID]
+        grid = [np.log([w, r]) for r in (cfg.rotor_guess, heavy) for w in cfg.width_grid]
         x2, mode2, info2 = _solve(problem, grid, lower, upper, second=1, prior_mode=mode)
         if info2["mse"] < info["mse"]:
             x, mode, info = x2, mode2, info2
@@ -676,10 +621,11 @@ def _link_inertia(sig: Signals, joint: str) -> float:
 def _elastic_problem(sig: Signals, joint: str, base: Hypothesis | None = None,
                      warm_start: bool = True) -> _Problem:
     _check_joint(sig, joint)
+    cfg = sig.cfg
     effort = float(sig.scale[sig.nominal.robot.joint_names.index(joint)])
 
     # the motor's mode against the held link, sqrt(stiffness / rotor), at most this (rad/s)
-    omega = 2.0 * np.pi * MOTOR_MODE_NYQUIST * 0.5 / sig.dt
+    omega = 2.0 * np.pi * cfg.motor_mode_nyquist * 0.5 / sig.dt
 
     def build(p: np.ndarray) -> Effect:
         rotor = max(float(p[2]), float(p[0]) / omega**2)
@@ -687,7 +633,7 @@ def _elastic_problem(sig: Signals, joint: str, base: Hypothesis | None = None,
                                rotor=rotor)
 
     def loaded(eff: Effect) -> list[tuple[float, float]]:
-        span = MAX_PENETRATION + 2.0 * effort / eff.stiffness
+        span = cfg.max_penetration + 2.0 * effort / eff.stiffness
         return [(-span, span)]
 
     def pinned(eff: Effect) -> dict[str, str]:
@@ -695,7 +641,7 @@ def _elastic_problem(sig: Signals, joint: str, base: Hypothesis | None = None,
         if mode < (1.0 - 1e-3) * omega:
             return {}
         return {"stiffness": f"the motor mode sits at its bound ({mode / (2 * np.pi):.0f} Hz, "
-                f"{MOTOR_MODE_NYQUIST:.0%} of the encoder's Nyquist frequency): the run bounds "
+                f"{cfg.motor_mode_nyquist:.0%} of the encoder's Nyquist frequency): the run bounds "
                 "the stiffness from below only, a transmission this stiff is rigid to the "
                 "encoder (the rotor then acts as armature)"}
 
@@ -728,21 +674,22 @@ def fit_joint_elasticity(sig: Signals, joint: str, base: Hypothesis | None = Non
 
     With ``base`` (a first effect's hypothesis), the spring is fitted on top of it and the
     fit's hypothesis replays both. ``warm_start=False`` runs every evaluation's observer
-    over the whole run (the reference of ``simgap sim2real-bench``). ``prior_mode`` (an
+    over the whole run (the reference of ``simgap sim2real bench``). ``prior_mode`` (an
     earlier fit's mode on the same joint): the line searches run only in it and in the
     one the grid favours (see :func:`_solve`).
     """
+    cfg = sig.cfg
     problem = _elastic_problem(sig, joint, base, warm_start)
     inertia = _link_inertia(sig, joint)
     grid = []
-    for f in ELASTIC_FREQS:
-        for rotor in np.asarray(ELASTIC_ROTOR_FRACTIONS) * inertia:
+    for f in cfg.elastic_freqs:
+        for rotor in np.asarray(cfg.elastic_rotor_fractions) * inertia:
             k = inertia * (2 * np.pi * f) ** 2
-            for zeta in ELASTIC_ZETAS:
+            for zeta in cfg.elastic_zetas:
                 b = 2 * zeta * np.sqrt(k * inertia * rotor / (inertia + rotor))
                 grid.append(np.log([k, b, rotor]))
-    k_lo = inertia * (2 * np.pi * ELASTIC_FREQS[0] / 2) ** 2
-    k_hi = inertia * (2 * np.pi * ELASTIC_FREQS[-1] * 2) ** 2
+    k_lo = inertia * (2 * np.pi * cfg.elastic_freqs[0] / 2) ** 2
+    k_hi = inertia * (2 * np.pi * cfg.elastic_freqs[-1] * 2) ** 2
     lower = np.log([k_lo, 1e-6 * np.sqrt(k_lo * inertia), 1e-3 * inertia])
     upper = np.log([k_hi, 10 * np.sqrt(k_hi * inertia), 10 * inertia])
     x, mode, info = _solve(problem, grid, lower, upper, prior_mode=prior_mode)
@@ -751,7 +698,7 @@ def fit_joint_elasticity(sig: Signals, joint: str, base: Hypothesis | None = Non
 
 
 def replay_gap(sig: Signals, fit: Fit, held_out: bool = True) -> float:
-    """RMS open-loop error (rad or m) of ``fit`` on the held-out (or training) windows."""
-    horizon = int(round(HORIZON / sig.dt))
+    """RMS open-loop error (rad or m) of ``fit`` on the test (or training) windows."""
+    horizon = sig.horizon
     starts = window_starts(sig, sig.test if held_out else sig.train, horizon)
     return gap(rollout_errors(sig, fit.hypothesis, starts, horizon))

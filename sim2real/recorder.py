@@ -143,7 +143,9 @@ def record(
         noise_qd: standard deviation on velocities, rad/s or m/s.
 
     Returns:
-        The run; ``meta`` names the effects (SPEC strings), controller, noise and seed.
+        The run; ``meta`` names the nominal model (``robot_params``: ``robot``'s parameters
+        that differ from ``load_robot``'s defaults), the effects (SPEC strings), controller,
+        noise and seed.
 
     Raises:
         ValueError: for a bad duration, rate, noise level or effect.
@@ -185,7 +187,8 @@ def record(
         qs[k], qds[k], us[k] = q, qd, u
         plant.step(u, n_sub)
     meta = {
-        "source": "simgap.sim2real.recorder", "effects": [to_spec(e) for e in effs],
+        "source": "simgap.sim2real.recorder", "robot_params": robot.overrides(),
+        "effects": [to_spec(e) for e in effs],
         "controller": type(ctrl).__name__, "seed": seed, "noise_q": noise_q,
         "noise_qd": noise_qd, "rate": rate
     }

@@ -9,42 +9,12 @@ from typing import Any
 
 import numpy as np
 
+from simgap.sim2real import registry
 from simgap.sim2real.dataset import Dataset, write_text_atomic
 from simgap.sim2real.diagnose import nominal_robot
 from simgap.sim2real.dynamics import NominalModel
-from simgap.sim2real.elastic import fit_pcd
-from simgap.sim2real.rollout import HORIZON, Hypothesis, rollout_errors, window_starts
-from simgap.sim2real.signals import Signals, prepare
-
-
-def _hypothesis(ds: Dataset, result: dict[str, Any], sig: Signals) -> Hypothesis:
-    """The identified model of ``result`` as a replayable hypothesis."""
-    from simgap.models.effects.spec import parse_spec
-
-    eff = result["effect"]
-    if eff == "none":
-        return Hypothesis()
-    if eff == "link_elasticity":  # refit the one-PCD model (its observer state is not in the JSON)
-        return fit_pcd(sig, 1).fit.hypothesis
-    robot = nominal_robot(ds.robot)
-    names = robot.joint_names
-    params = result["parameters"]
-    loc = result["location"]
-    if eff == "actuator_delay":
-        shift = np.zeros(len(names), int)
-        cols = range(len(names)) if loc == "all" else [names.index(loc)]
-        shift[list(cols)] = int(round(params["delay"] / ds.dt))
-        return Hypothesis(shift=shift)
-    if eff == "sensor_bias":
-        bias = np.zeros(len(names))
-        bias[names.index(loc)] = params["bias"]
-        return Hypothesis(bias=bias)
-    if eff == "joint_friction" and loc == "all":  # per-joint coefficients coulomb_<joint>
-        return Hypothesis(tuple(parse_spec(f"joint_friction:{n}:coulomb={params[f'coulomb_{n}']!r},"
-                                           f"viscous={params[f'viscous_{n}']!r}", robot)
-                                for n in names))
-    spec = f"{eff}:{loc}:" + ",".join(f"{k}={v!r}" for k, v in params.items())
-    return Hypothesis((parse_spec(spec, robot),))
+from simgap.sim2real.rollout import Hypothesis, rollout_errors, window_starts
+from simgap.sim2real.signals import prepare
 
 
 def _pcd_section(result: dict[str, Any]) -> str:
@@ -76,13 +46,13 @@ def write_report(ds: Dataset, result: dict[str, Any], folder: Path) -> Path:
     import scipy.signal
 
     folder.mkdir(parents=True, exist_ok=True)
-    robot = nominal_robot(ds.robot)
+    robot = nominal_robot(ds)
     sig = prepare(ds, NominalModel(robot))
     names = robot.joint_names
-    horizon = int(round(HORIZON / sig.dt))
+    horizon = sig.horizon
     starts = window_starts(sig, sig.test, horizon)
     before = rollout_errors(sig, Hypothesis(), starts, horizon)
-    after = rollout_errors(sig, _hypothesis(ds, result, sig), starts, horizon)
+    after = rollout_errors(sig, registry.replay(sig, [result]), starts, horizon)
     rb = np.sqrt(np.mean(before**2, axis=(0, 1)))
     ra = np.sqrt(np.mean(after**2, axis=(0, 1)))
 
@@ -91,7 +61,7 @@ def write_report(ds: Dataset, result: dict[str, Any], folder: Path) -> Path:
     ax.bar(x - 0.2, rb, 0.4, label="nominal")
     ax.bar(x + 0.2, ra, 0.4, label=f"with {result['effect']}")
     ax.set_xticks(x, names)
-    ax.set_ylabel(f"held-out {HORIZON:g} s prediction RMS (rad / m)")
+    ax.set_ylabel(f"test-block {sig.cfg.horizon_s:g} s prediction RMS (rad / m)")
     ax.set_yscale("log")
     ax.legend()
     fig.tight_layout()
@@ -126,14 +96,27 @@ def write_report(ds: Dataset, result: dict[str, Any], folder: Path) -> Path:
 
     rows = "\n".join(f"| {n} | {rb[j]:.3g} | {ra[j]:.3g} | "
                      f"{result['where']['joints'][n]['share']:.2f} |" for j, n in enumerate(names))
-    rank = "\n".join(f"| {r['effect']} | {r['location']} | {r['score']:.3g} |"
+    rank = "\n".join(f"| {r['effect']} | {r['location']} | {r['score']:.3g} | "
+                     f"{r.get('validation_gain', float('nan')):.1%} | "
+                     f"{'yes' if r.get('supported') else 'no'} |"
                      for r in result["ranking"][:10])
+    params = "; ".join(
+        f"{k} = {v:g} (95 % interval {result.get('intervals', {}).get(k, ['?', '?'])[0]:g} .. "
+        f"{result.get('intervals', {}).get(k, ['?', '?'])[1]:g})"
+        if k in result.get("intervals", {}) else f"{k} = {v:g}"
+        for k, v in result["parameters"].items() if isinstance(v, int | float))
+    unexplained = result.get("unexplained")
+    why = ("" if not unexplained else
+           f"\n**Unexplained** at `{unexplained.get('joint')}`: {unexplained.get('regime')}, "
+           f"{unexplained.get('band')}; best candidate rejected: "
+           f"`{json.dumps(unexplained.get('best_rejected'))}`\n")
     md = f"""# Sim-to-real gap diagnosis: {ds.robot}
 
 Run: {ds.n_samples} samples at {1 / ds.dt:g} Hz ({ds.n_samples * ds.dt:.1f} s).
 
-**Best explanation: `{result['effect']}` at `{result['location']}`**, parameters
-`{json.dumps(result['parameters'])}` (identifiable: `{json.dumps(result.get('identifiable', {}))}`).
+**Best explanation: `{result['effect']}` at `{result['location']}`**: {params or 'no parameters'}
+(identifiable: `{json.dumps(result.get('identifiable', {}))}`).
+{why}
 
 Held-out gap {result['gap_before']:.4g} -> {result['gap_after']:.4g}
 (shrink {result['shrink']:.1%}). Metric: {result['gap_metric']}.
@@ -154,9 +137,9 @@ Notes: {"; ".join(result.get('notes', [])) or "none"}
 
 ![prediction](prediction.png)
 
-## Ranking (score: held-out gap ratio x complexity penalty, or residual ratio)
-| effect | location | score |
-| --- | --- | --- |
+## Ranking (score: validation gap ratio x complexity penalty)
+| effect | location | score | validation gain | supported |
+| --- | --- | --- | --- | --- |
 {rank}
 """
     path = write_text_atomic(folder / "report.md", md)

@@ -26,11 +26,6 @@ from simgap.models.effects import Effect, Plant
 from simgap.models.robot import Robot
 from simgap.sim2real.signals import Signals
 
-#: Prediction horizon, s.
-HORIZON = 0.1
-#: Errors are clipped to this (rad or m) when a replay diverges.
-DIVERGED = 10.0
-
 
 def substeps(model: mujoco.MjModel, dt: float) -> int:
     """Physics steps per sample of ``dt`` s; sets ``model``'s timestep to ``dt / substeps``.
@@ -49,8 +44,13 @@ class Hypothesis:
 
     Args:
         effects: model-edit effects (friction, payload, backlash).
-        shift: per-joint command delay, samples (None: none).
+        shift: per-joint command delay, samples, fractional ones by linear interpolation
+            (None: none).
         bias: per-joint encoder offset, rad or m (None: none).
+        u_add: a generalised force (T, n) added to the recorded commands, evaluated along
+            the measured run (a constant torque offset, a steady wind's load, a learned
+            residual): over a 0.1 s window the replayed state stays near the measured
+            one, so the force is taken where the robot was (None: none).
         robot: a replacement for the nominal robot with extra, unmeasured joints (the
             crane with k PCDs); None: the nominal robot.
         hidden: ``(qpos, qvel)`` of the replacement's full state per sample (T, nq) and
@@ -65,6 +65,7 @@ class Hypothesis:
     label: str = field(default="nominal")
     robot: Robot | None = None
     hidden: tuple[np.ndarray, np.ndarray] | None = None
+    u_add: np.ndarray | None = None
 
     def combine(self, other: Hypothesis) -> Hypothesis:
         """Both hypotheses at once (at most one of them may replace the robot)."""
@@ -76,7 +77,8 @@ class Hypothesis:
         # an observer's state (a replaced robot's, or a backlash's link side) is kept
         hidden = keep.hidden if keep.hidden is not None else (self.hidden or other.hidden)
         return Hypothesis(self.effects + other.effects, shift, bias,
-                          f"{self.label}+{other.label}", keep.robot, hidden)
+                          f"{self.label}+{other.label}", keep.robot, hidden,
+                          _add(self.u_add, other.u_add))
 
 
 def _add(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:
@@ -87,15 +89,29 @@ def _add(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:
     return a + b
 
 
-def shifted_inputs(u: np.ndarray, shift: np.ndarray | None) -> np.ndarray:
-    """Commands ``u`` (T, n) with column ``j`` delayed by ``shift[j]`` samples (zeros before)."""
-    if shift is None or not np.any(shift):
-        return u
-    out = u.copy()
-    for j in np.flatnonzero(shift):
-        k = int(shift[j])
-        out[k:, j] = u[:-k, j]
-        out[:k, j] = 0.0
+def shifted_inputs(u: np.ndarray, shift: np.ndarray | None,
+                   add: np.ndarray | None = None) -> np.ndarray:
+    """Commands ``u`` (T, n), column ``j`` delayed by ``shift[j]`` samples, plus ``add``.
+
+    A fractional delay interpolates linearly between the two samples around it; commands
+    before the run's start are zero. ``add`` (T, n) or (T-1, n), a generalised force, is
+    added after the delay (it is no command).
+    """
+    out = u
+    if shift is not None and np.any(shift):
+        out = u.copy()
+        for j in np.flatnonzero(shift):
+            k, f = int(np.floor(shift[j])), float(shift[j] - np.floor(shift[j]))
+            late = np.zeros(u.shape[0])
+            late[k:] = u[:u.shape[0] - k, j]
+            if f > 0:
+                later = np.zeros(u.shape[0])
+                later[k + 1:] = u[:u.shape[0] - k - 1, j]
+                late = (1.0 - f) * late + f * later
+            out[:, j] = late
+    if add is not None:
+        out = out.copy() if out is u else out
+        out[:add.shape[0]] += add
     return out
 
 
@@ -129,10 +145,15 @@ def cached_plant(robot: Robot, effects: tuple[Effect, ...], dt: float) -> Plant:
         key = (id(robot), tuple(effects), float(dt))
         hit = _PLANTS.get(key)
     except TypeError:  # an effect with unhashable fields
-        return Plant(robot, effects)
+        plant = Plant(robot, effects)
+        plant.model.actuator_ctrllimited[:] = 0
+        return plant
     if hit is not None and hit[0] is robot:
         return hit[1]
     plant = Plant(robot, effects)
+    # the recorded commands are what the actuators gave: a replay does not clip them (nor
+    # what a hypothesis adds to them)
+    plant.model.actuator_ctrllimited[:] = 0
     if len(_PLANTS) >= PLANT_CACHE:
         _PLANTS.pop(next(iter(_PLANTS)))
     _PLANTS[key] = (robot, plant)
@@ -156,7 +177,7 @@ def rollout_errors(sig: Signals, hyp: Hypothesis, starts: np.ndarray,
     plant = cached_plant(hyp.robot or sig.nominal.robot, hyp.effects, sig.dt)
     n = sig.n
     n_sub = substeps(plant.model, sig.dt)
-    u_all = shifted_inputs(sig.dataset.u, hyp.shift)
+    u_all = shifted_inputs(sig.dataset.u, hyp.shift, hyp.u_add)
     bias = np.zeros(n) if hyp.bias is None else hyp.bias
     qf, qdf = sig.qf, sig.qdf
     ee = sig.eef if with_ee and sig.has_ee else None
@@ -170,7 +191,15 @@ def rollout_errors(sig: Signals, hyp: Hypothesis, starts: np.ndarray,
         else:
             _replay_batched(plant, starts, horizon, u_all, bias, qf, qdf, n_sub, out,
                             hyp.hidden, ee)
+    _clip_diverged(out, sig.cfg.diverged)
     return out
+
+
+def _clip_diverged(out: np.ndarray, limit: float) -> None:
+    """Clip the windows (axis 0) whose replay diverged (NaN or beyond ``limit``), in place."""
+    bad = ~np.isfinite(out).all(axis=(1, 2)) | (np.abs(np.nan_to_num(out, nan=limit))
+                                                .max(axis=(1, 2)) > limit)
+    out[bad] = np.clip(np.nan_to_num(out[bad], nan=limit), -limit, limit)
 
 
 @contextlib.contextmanager
@@ -213,8 +242,6 @@ def _replay(plant: Plant, starts: np.ndarray, horizon: int, u_all: np.ndarray, b
             if ee is not None:
                 mujoco.mj_kinematics(m, data)
                 out[w, k, n:] = ee_xpos - ee[s + k + 1]
-        if not np.isfinite(out[w]).all() or np.abs(out[w]).max() > DIVERGED:
-            out[w] = np.clip(np.nan_to_num(out[w], nan=DIVERGED), -DIVERGED, DIVERGED)
 
 
 def start_states(plant: Plant, rows: np.ndarray, q: np.ndarray, qd: np.ndarray,
@@ -294,9 +321,6 @@ def _replay_batched(plant: Plant, starts: np.ndarray, horizon: int, u_all: np.nd
                 data.qpos[:] = qpos[w, k]
                 mujoco.mj_kinematics(m, data)
                 out[w, k, n:] = ee_xpos - ee[rows[w, k] + 1]
-    bad = ~np.isfinite(out).all(axis=(1, 2)) | (np.abs(np.nan_to_num(out, nan=DIVERGED))
-                                                .max(axis=(1, 2)) > DIVERGED)
-    out[bad] = np.clip(np.nan_to_num(out[bad], nan=DIVERGED), -DIVERGED, DIVERGED)
 
 
 def metric_errors(sig: Signals, hyp: Hypothesis, starts: np.ndarray, horizon: int,

@@ -7,30 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from simgap.sim2real.config import DiagnosisConfig
 from simgap.sim2real.dataset import Dataset
 from simgap.sim2real.dynamics import NominalModel, lowpass
-
-#: Low-pass cutoff (Hz) applied alike to residuals and regressors: differentiated encoder
-#: noise rises with frequency, the dynamics of an exciting run sit well below it.
-CUTOFF = 15.0
-#: Length of the blocks that alternate between training and held-out data, s.
-BLOCK = 1.0
-#: Every ``HOLDOUT_EVERY``-th block is held out (one third of the run).
-HOLDOUT_EVERY = 3
-#: Minimum run length the diagnosis accepts, s.
-MIN_SECONDS = 3.0
-#: Largest actuator delay searched, s.
-MAX_DELAY = 0.05
-#: Rows within this many cutoff periods of either end are left out of every fit and test:
-#: the zero-phase low-pass rings there on the differentiated encoder noise (a run whose
-#: ``qd`` is ``q`` differentiated at 1 kHz rings at hundreds of times its interior noise).
-EDGE_PERIODS = 3.0
-#: A ``qd`` column that lags ``dq/dt`` (central differences of ``q``) by more than this many
-#: samples is a low-passed velocity: it is replaced by the backward differences of ``q``
-#: (its lag would read as an actuator delay). A backward difference lags half a sample, as
-#: does the velocity of a semi-implicit Euler integrator (MuJoCo's ``Euler`` and
-#: ``implicitfast``), whose ``qpos`` steps by ``dt qvel``: both are kept as recorded.
-QD_LAG_MIN = 0.75
 
 
 @dataclass
@@ -43,7 +22,8 @@ class Signals:
         ef: ``e`` low-passed (the fits' target).
         qf, qdf: zero-phase low-passed positions and velocities (T, n), the multi-step
             comparison and start states.
-        train, test: boolean row masks; the first ``skip`` rows are in neither.
+        train, val, test: boolean row masks of the training, validation and test blocks
+            (:func:`split`); the first ``skip`` rows and the last few are in none.
         scale: per-joint torque scale (the actuator limit), for the weighted fits.
         ee: measured end-effector position (T, 3), m, or ``None`` (no ``ee`` column).
         eef: ``ee`` low-passed like :attr:`qf` (T, 3), or ``None``.
@@ -63,8 +43,10 @@ class Signals:
             ``scale`` times, and over ``scale``, the basis), or ``None``: see
             :meth:`project` and :func:`free_link`.
         qd_note: why the run's ``qd`` was replaced by differences of ``q`` (see
-            :data:`QD_LAG_MIN`), or ``None`` (it was used as recorded); :attr:`dataset` is
-            then a copy with the replacement (the caller's run is untouched).
+            ``cfg.qd_lag_samples``), or ``None`` (it was used as recorded); :attr:`dataset`
+            is then a copy with the replacement (the caller's run is untouched).
+        cfg: the diagnosis' settings.
+        block: the split's block length, s.
 
     """
 
@@ -81,6 +63,7 @@ class Signals:
     qf: np.ndarray
     qdf: np.ndarray
     train: np.ndarray
+    val: np.ndarray
     test: np.ndarray
     skip: int
     scale: np.ndarray
@@ -94,6 +77,21 @@ class Signals:
     free_dirs: np.ndarray | None = None
     free_duals: np.ndarray | None = None
     qd_note: str | None = None
+    cfg: DiagnosisConfig = dataclasses.field(default_factory=DiagnosisConfig)
+    block: float = 1.0
+    #: Values derived from these signals once (the nuisance design, the generic model's
+    #: features); a projected copy (:func:`free_link`) starts a fresh one.
+    cache: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def horizon(self) -> int:
+        """Samples per open-loop replay window (``cfg.horizon_s``)."""
+        return max(1, int(round(self.cfg.horizon_s / self.dt)))
+
+    @property
+    def max_delay(self) -> float:
+        """Largest actuator delay searched, s."""
+        return self.cfg.max_delay_s
 
     def lp(self, x: np.ndarray) -> np.ndarray:
         """The same low-pass as :attr:`ef`, along axis 0."""
@@ -145,7 +143,8 @@ def ee_noise_floor(resid: np.ndarray, dt: float, cutoff: float) -> float:
     return float(np.sqrt(np.mean(white**2 * kept)))
 
 
-def velocity_lag(q: np.ndarray, qd: np.ndarray, dt: float, cutoff: float) -> float:
+def velocity_lag(q: np.ndarray, qd: np.ndarray, dt: float, cutoff: float,
+                 edge_periods: float = 3.0) -> float:
     """How long (s) ``qd`` lags the central-difference velocity of ``q``, over all joints.
 
     Least squares on ``qd ~ g - tau dg/dt`` with ``g`` the central differences of ``q``,
@@ -154,32 +153,46 @@ def velocity_lag(q: np.ndarray, qd: np.ndarray, dt: float, cutoff: float) -> flo
     g = lowpass(np.gradient(q, dt, axis=0), dt, cutoff)
     v = lowpass(qd, dt, cutoff)
     dg = np.gradient(g, dt, axis=0)
-    edge = int(np.ceil(EDGE_PERIODS / (cutoff * dt)))
+    edge = int(np.ceil(edge_periods / (cutoff * dt)))
     rows = slice(edge, max(edge + 1, q.shape[0] - edge))
     den = float(np.sum(dg[rows] ** 2))
     return float(-np.sum((v[rows] - g[rows]) * dg[rows]) / den) if den > 0 else 0.0
 
 
-def prepare(ds: Dataset, nominal: NominalModel) -> Signals:
+def split(rows: int, dt: float, cfg: DiagnosisConfig) -> tuple[np.ndarray, float]:
+    """Block role per row (0 train, 1 validation, 2 test) and the block length, s.
+
+    Blocks of ``cfg.block_s`` (shorter, down to ``cfg.min_block_s``, when the run would
+    have fewer than ``cfg.min_blocks``) alternate train, validation, train, test: half
+    the run trains, a quarter chooses, a quarter reports.
+    """
+    block = min(cfg.block_s, max(cfg.min_block_s, rows * dt / cfg.min_blocks))
+    k = max(int(round(block / dt)), 10)
+    role = np.array([0, 1, 0, 2])[(np.arange(rows) // k) % 4]
+    return role, k * dt
+
+
+def prepare(ds: Dataset, nominal: NominalModel, cfg: DiagnosisConfig | None = None) -> Signals:
     """Residuals and split of ``ds`` against ``nominal``.
 
     Raises:
         ValueError: if the run is too short or does not match the robot's joints.
 
     """
+    cfg = cfg or DiagnosisConfig()
     n = len(nominal.robot.joint_names)
     if ds.q.shape[1] != n:
         raise ValueError(f"dataset has {ds.q.shape[1]} joints, robot {ds.robot!r} has {n} "
                          f"({', '.join(nominal.robot.joint_names)})")
     dt = ds.dt
     seconds = ds.n_samples * dt
-    if seconds < MIN_SECONDS:
-        raise ValueError(f"inconclusive: the run lasts {seconds:.2f} s; at least {MIN_SECONDS} s "
-                         "are needed")
-    cutoff = min(CUTOFF, 0.2 / dt)
-    lag = velocity_lag(ds.q, ds.qd, dt, cutoff)
+    if seconds < cfg.min_seconds:
+        raise ValueError(f"inconclusive: the run lasts {seconds:.2f} s; at least "
+                         f"{cfg.min_seconds} s are needed")
+    cutoff = min(cfg.cutoff_hz, 0.2 / dt)
+    lag = velocity_lag(ds.q, ds.qd, dt, cutoff, cfg.edge_periods)
     qd_note = None
-    if lag > QD_LAG_MIN * dt:
+    if lag > cfg.qd_lag_samples * dt:
         back = np.diff(ds.q, axis=0, prepend=ds.q[:1]) / dt
         back[0] = back[1]
         ds = dataclasses.replace(ds, qd=back)
@@ -187,12 +200,10 @@ def prepare(ds: Dataset, nominal: NominalModel) -> Signals:
                    "low-passed velocity); the diagnosis used backward differences of q instead")
     e, a = nominal.residual(ds.q, ds.qd, ds.u, dt)
     rows = e.shape[0]
-    edge = int(np.ceil(EDGE_PERIODS / (cutoff * dt)))
-    skip = max(int(np.ceil(MAX_DELAY / dt)) + 1, edge)
-    block = max(int(round(BLOCK / dt)), 10)
-    idx = np.arange(rows)
-    held = (idx // block) % HOLDOUT_EVERY == HOLDOUT_EVERY - 1
-    valid = idx >= skip
+    edge = int(np.ceil(cfg.edge_periods / (cutoff * dt)))
+    skip = max(int(np.ceil(cfg.max_delay_s / dt)) + 1, edge)
+    role, block = split(rows, dt, cfg)
+    valid = np.arange(rows) >= skip
     valid[-max(5, edge):] = False
     ee = eef = ee_fk = ee_res = None
     ee_noise = 0.0
@@ -205,8 +216,9 @@ def prepare(ds: Dataset, nominal: NominalModel) -> Signals:
     out = Signals(
         ds, nominal, dt, cutoff, ds.q[:-1], ds.qd[:-1], ds.u[:-1], a, e,
         lowpass(e, dt, cutoff), lowpass(ds.q, dt, 2 * cutoff), lowpass(ds.qd, dt, 2 * cutoff),
-        valid & ~held, valid & held, skip, nominal.effort.copy(), ee, eef, ee_fk, ee_res,
-        ee_noise, qd_note=qd_note,
+        valid & (role == 0), valid & (role == 1), valid & (role == 2), skip,
+        nominal.effort.copy(), ee, eef, ee_fk, ee_res, ee_noise, qd_note=qd_note, cfg=cfg,
+        block=block,
     )
     if ee is not None:
         rows = np.arange(0, ds.q.shape[0], max(1, ds.q.shape[0] // 200))
@@ -260,7 +272,7 @@ def free_link(sig: Signals, joint: str, forces: bool = True, delta: float = 1e-4
     nm = sig.nominal
     j = nm.robot.joint_names.index(joint)
     if not forces:
-        out = dataclasses.replace(sig)
+        out = dataclasses.replace(sig, cache={})
         return _free_ee(out, j, delta) if sig.ee is not None else out
     # the directions at the low-passed state: at the measured one, the gradient in q_j
     # would carry the differenced acceleration's noise, and the projection, turning at
@@ -282,7 +294,7 @@ def free_link(sig: Signals, joint: str, forces: bool = True, delta: float = 1e-4
     for v, smooth in zip(link.values(), (q, qd, a), strict=True):
         v[:, j] = smooth[:, j]
     out = dataclasses.replace(sig, free_dirs=basis * sig.scale[None, :, None],
-                              free_duals=basis / sig.scale[None, :, None], **link)
+                              free_duals=basis / sig.scale[None, :, None], cache={}, **link)
     out.e = out.project(sig.e)
     out.ef = out.lp(out.e)
     return _free_ee(out, j, delta) if sig.ee is not None else out
@@ -314,50 +326,54 @@ def ee_sensitivity(sig: Signals, rows: np.ndarray, delta: float = 1e-4) -> np.nd
     return out / delta
 
 
-def ee_explained(sig: Signals, bias: np.ndarray, base: np.ndarray | None = None,
-                 shift: np.ndarray | None = None) -> tuple[float, float]:
-    """Held-out kinematic residual ratio with ``bias`` over with ``base``, and its significance.
+def kinematic_rows(sig: Signals, bias: np.ndarray | None = None,
+                   shift: np.ndarray | None = None) -> np.ndarray:
+    """The low-passed kinematic residual ``ee - FK(q - bias) - shift`` of every row (T, 3), m.
 
-    Args:
-        sig: the run.
-        bias: per-joint encoder offsets tested, rad or m.
-        base: the offsets it is compared with (default none).
-        shift: what a first effect moves the end effector by from the rigid ``FK(q)``
-            (T, 3), m, taken off the residual in both (a flexible link's deflection).
-
-    Returns:
-        ``(ratio, excess)``: the mean squared low-passed kinematic residual on the held-out
-        rows with ``bias`` over with ``base``, and the part it removes over the noise
-        floor's (``(ms_base - ms_bias) / (3 ee_noise**2)``); ``(1, 0)`` without ``ee``.
-
+    ``shift``: what a first effect moves the end effector by from the rigid ``FK(q)`` (a
+    flexible link's deflection), taken off. Raises ``ValueError`` without ``ee``.
     """
-    if sig.ee is None:
-        return 1.0, 0.0
-    rows = np.flatnonzero(sig.test)
-
-    def ms(b: np.ndarray | None) -> float:
-        if shift is not None:
-            r = lowpass(kinematic_residual(sig, b) - shift, sig.dt, 2 * sig.cutoff)[rows]
-        elif b is None or not np.any(b):
-            r = sig.ee_res[rows]
-        else:
-            r = lowpass(kinematic_residual(sig, b), sig.dt, 2 * sig.cutoff)[rows]
-        return float(np.mean(np.sum(r**2, 1)))
-
-    ms0, ms1 = ms(base), ms(bias)
-    floor = max(sig.ee_noise, 1e-9) ** 2 * 3
-    return ms1 / max(ms0, 1e-300), (ms0 - ms1) / floor
+    if shift is None and (bias is None or not np.any(bias)):
+        return sig.ee_res
+    r = kinematic_residual(sig, bias)
+    if shift is not None:
+        r = r - shift
+    return lowpass(r, sig.dt, 2 * sig.cutoff)
 
 
 def residual_noise_floor(sig: Signals) -> np.ndarray:
     """Per joint: mean square (N m or N, squared) of the noise the low-pass leaves in ``ef``.
 
-    The residual's noise is dominated by the differentiated velocity noise of the
-    acceleration, whose spectrum rises as ``f**2``: its level is estimated from the part
-    of the raw residual ``e`` above twice the cutoff (robust median absolute deviation)
-    and scaled to the band the low-pass keeps (``(f_c / f_nyq)**3`` of the total).
+    The residual's noise is the measurement noise differentiated once or twice into the
+    acceleration (a velocity sensor's noise: a spectrum rising as ``f**2``; differenced
+    positions: ``f**4``; a filtered sensor: flatter). Its power law ``c f**beta`` is fitted
+    per joint to the raw residual's spectrum in the band ``2 .. 8`` cutoffs (below the
+    Nyquist frequency), where the dynamics of an exciting run are weak, and integrated
+    under the zero-phase low-pass' response. Cached on ``sig``.
     """
-    hp = sig.e - lowpass(sig.e, sig.dt, 2 * sig.cutoff)
-    sigma = 1.4826 * np.median(np.abs(hp - np.median(hp, axis=0)), axis=0)
-    kept = min(1.0, sig.cutoff / (0.5 / sig.dt))
-    return sigma**2 / max(1.0 - (2 * kept) ** 3, 1e-3) * kept**3
+    if "noise_floor" in sig.cache:
+        return sig.cache["noise_floor"]
+    import scipy.signal
+
+    e = sig.e[sig.skip:-sig.skip] if sig.e.shape[0] > 4 * sig.skip + 64 else sig.e
+    nper = int(min(1024, e.shape[0] // 4))
+    freqs, psd = scipy.signal.welch(e, fs=1.0 / sig.dt, nperseg=max(nper, 64), axis=0)
+    nyq = 0.5 / sig.dt
+    band = (freqs >= 2 * sig.cutoff) & (freqs <= min(8 * sig.cutoff, 0.8 * nyq))
+    if band.sum() < 4:  # too low a rate for a band above the cutoff: the old estimate
+        band = freqs >= 0.5 * nyq
+    lf = np.log(freqs[band])
+    out = np.zeros(sig.n)
+    b, a = scipy.signal.butter(2, min(sig.cutoff / nyq, 0.99))
+    _, h = scipy.signal.freqz(b, a, worN=freqs, fs=1.0 / sig.dt)
+    gain = np.abs(h) ** 4  # filtfilt: the response twice
+    df = freqs[1] - freqs[0]
+    for j in range(sig.n):
+        lp = np.log(np.maximum(psd[band, j], 1e-300))
+        beta, logc = np.polyfit(lf, lp, 1)
+        beta = float(np.clip(beta, 0.0, 6.0))
+        logc = float(np.mean(lp - beta * lf))
+        model = np.exp(logc) * np.maximum(freqs, df) ** beta
+        out[j] = float(np.sum(model * gain) * df)
+    sig.cache["noise_floor"] = out
+    return out

@@ -3,7 +3,7 @@
 A diagnosis that answers ``none`` on a run whose hidden effect moves the held-out replay no
 more than the encoder noise does is right to: the run holds no evidence of it. The
 benchmarks therefore replay each case's true effect, with its true parameters, through
-simgap's own implementation of it, in the diagnosis' held-out windows and gap metric
+simgap's own implementation of it, in the diagnosis' test windows and gap metric
 (:func:`simgap.sim2real.rollout.metric_gap`), and report its shrink next to the diagnosis'. The
 diagnosis never sees it.
 
@@ -23,7 +23,7 @@ import numpy as np
 from simgap.models.effects import ActuatorDelay, Backlash, JointElasticity, SensorBias
 from simgap.models.effects.base import Effect
 from simgap.sim2real.dataset import Dataset
-from simgap.sim2real.rollout import HORIZON, Hypothesis, metric_gap, window_starts
+from simgap.sim2real.rollout import Hypothesis, metric_gap, window_starts
 from simgap.sim2real.signals import Signals, prepare
 
 MOTOR_SIDE = (Backlash, JointElasticity)
@@ -66,7 +66,7 @@ def _hypotheses(sig: Signals, effects: Sequence[Effect]) -> list[Hypothesis] | N
 
 
 def truth_shrink(ds: Dataset, effects: Sequence[Effect]) -> float | None:
-    """``1 - gap(true effects) / gap(nominal)`` on the diagnosis' held-out windows, or None.
+    """``1 - gap(true effects) / gap(nominal)`` on the diagnosis' test windows, or None.
 
     Args:
         ds: the run.
@@ -82,8 +82,8 @@ def truth_shrink(ds: Dataset, effects: Sequence[Effect]) -> float | None:
     from simgap.sim2real.diagnose import nominal_robot
     from simgap.sim2real.dynamics import NominalModel
 
-    sig = prepare(ds, NominalModel(nominal_robot(ds.robot)))
-    horizon = int(round(HORIZON / sig.dt))
+    sig = prepare(ds, NominalModel(nominal_robot(ds)))
+    horizon = sig.horizon
     starts = window_starts(sig, sig.test, horizon)
     before = metric_gap(sig, Hypothesis(), starts, horizon)
     if not effects:

@@ -5,7 +5,7 @@ Two residuals of the nominal model driven by the recorded inputs:
 * one-step: the velocity prediction error ``qd_{k+1} - qd_k - dt FD(q_k, qd_k, u_k)``
   (rad/s or m/s), i.e. ``dt M^-1 e_k`` with ``e`` the inverse-dynamics residual (N m / N),
   reported as torque too;
-* multi-step: the open-loop position error after :data:`rollout.HORIZON` (rad or m).
+* multi-step: the open-loop position error after ``cfg.horizon_s`` (rad or m).
 
 Regimes, per joint: speed (thirds of ``|qd_j|``), acceleration (below / above the median
 ``|a_j|``), gravity load (below / above the median ``|g_j(q)|``), velocity reversals
@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import scipy.signal
 
-from simgap.sim2real.rollout import HORIZON, Hypothesis, gap, rollout_errors, window_starts
+from simgap.sim2real.rollout import Hypothesis, gap, rollout_errors, window_starts
 from simgap.sim2real.signals import Signals
 
 BANDS = ((0.0, 1.0), (1.0, 5.0), (5.0, 20.0), (20.0, np.inf))
@@ -41,11 +41,11 @@ def one_step_velocity(sig: Signals) -> np.ndarray:
 def localise(sig: Signals) -> dict[str, Any]:
     """The per-joint, per-regime breakdown (JSON-friendly) of the nominal model's gap."""
     names = sig.nominal.robot.joint_names
-    rows = sig.train | sig.test
+    rows = sig.train | sig.val | sig.test
     e = sig.ef
     r1 = one_step_velocity(sig)
     grav = sig.nominal.gravity(sig.q[rows])
-    horizon = int(round(HORIZON / sig.dt))
+    horizon = sig.horizon
     starts = window_starts(sig, rows, horizon)
     errs = rollout_errors(sig, Hypothesis(), starts, horizon, with_ee=True)
     ee_errs = errs[:, :, sig.n:]
@@ -94,7 +94,7 @@ def localise(sig: Signals) -> dict[str, Any]:
                   "torque_rms": "N m (N for slides), inverse-dynamics residual low-passed at "
                                 f"{sig.cutoff:g} Hz",
                   "one_step_velocity_rms": "rad/s (m/s)",
-                  "multi_step_position_rms": f"rad (m), open loop over {HORIZON:g} s",
+                  "multi_step_position_rms": f"rad (m), open loop over {sig.cfg.horizon_s:g} s",
                   "ee": "m, world x y z: kinematic residual ee - FK(q) low-passed (RMS, mean), "
                         "its noise floor, and the open-loop ee prediction error"},
         "joints": joints,

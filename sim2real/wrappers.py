@@ -42,7 +42,8 @@ class RecordTrajectory(gym.Wrapper):
             base = self.env.unwrapped
             q, qd, u, ee = (np.array(x) for x in zip(*self._rows, strict=True))
             t = np.arange(len(q)) * float(base.dt)
-            meta = {"source": "simgap.sim2real.RecordTrajectory", "env": str(self.env.spec.id)
+            meta = {"source": "simgap.sim2real.RecordTrajectory",
+                    "robot_params": base.robot.overrides(), "env": str(self.env.spec.id)
                     if self.env.spec else type(base).__name__,
                     "effects": [e.name for e in base.plant.effects], "episode": self.episode}
             ds = Dataset(base.robot.name, t, q, qd, u, ee, meta)

@@ -8,10 +8,10 @@ from simgap.cli import build_parser, main
 
 
 def test_every_documented_subcommand_is_registered():
-    """envs, demo, mpc, train, evaluate, perf, reproduce, record, diagnose, sim2real-check exist."""
+    """envs, demo, mpc, train, evaluate, perf, reproduce, record, diagnose, sim2real exist."""
     sub = next(a for a in build_parser()._actions if a.dest == "command")
     expected = {"envs", "demo", "mpc", "train", "evaluate", "perf", "reproduce", "models",
-                "record", "diagnose", "sim2real-check"}
+                "record", "diagnose", "sim2real"}
     assert expected <= set(sub.choices)
 
 

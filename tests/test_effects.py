@@ -17,6 +17,7 @@ from simgap.models.effects import (
     Payload,
     Plant,
     SensorBias,
+    TorqueOffset,
     Wind,
     parse_spec,
     resolve,
@@ -118,6 +119,36 @@ def test_payload_adds_m_g_r_to_the_holding_torque(robot):
     np.testing.assert_array_equal(loaded.model.body_mass[others], model.body_mass[others])
 
 
+def test_torque_offset_adds_a_constant_force_beside_the_motor(robot):
+    """A q2 offset shifts ``mj_inverse``'s actuator share by exactly the offset, also at the limit."""
+    plant = Plant(robot, [TorqueOffset("q2", offset=-40.0)])
+    nominal = Plant(robot)
+    for p in (plant, nominal):
+        p.set_state(HOME, np.zeros(6))
+        p.data.ctrl[:] = robot.effort  # clipped at the limit: the offset still acts
+        mujoco.mj_forward(p.model, p.data)
+    diff = plant.data.qfrc_actuator[plant.qvel_idx] - nominal.data.qfrc_actuator[nominal.qvel_idx]
+    np.testing.assert_allclose(diff, [0, -40.0, 0, 0, 0, 0], atol=1e-12)
+    assert plant.runtimes == ()  # a model edit: no per-step cost, batched envs run it
+
+
+def test_payload_at_an_offset_moves_the_holding_torque_by_its_lever(robot):
+    """A payload 0.1 m off the ee origin changes the holding torques as a mass moved there."""
+    at_origin = Plant(robot, [Payload("ee", mass=3.0)])
+    shifted = Plant(robot, [Payload("ee", mass=3.0, com_x=0.1)])
+    taus = []
+    for plant in (at_origin, shifted):
+        plant.set_state(HOME, np.zeros(6))
+        plant.data.qacc[:] = 0.0
+        mujoco.mj_inverse(plant.model, plant.data)
+        taus.append(plant.data.qfrc_inverse[plant.qvel_idx].copy())
+    d, model = shifted.data, shifted.model
+    centre = d.xipos[model.body("ee_payload").id]
+    origin = d.xpos[model.body("ee").id]
+    np.testing.assert_allclose(np.linalg.norm(centre - origin), 0.1, atol=1e-12)
+    assert np.abs(taus[1] - taus[0]).max() > 0.5
+
+
 def test_delay_shifts_the_step_response(robot):
     """With a 10 ms delay (5 substeps) the response is the nominal one, 5 substeps later."""
     u = np.zeros(6)
@@ -210,6 +241,8 @@ def test_same_seed_gives_bit_identical_plant_rollouts(robot):
     ("payload:ee:mass=2", Payload, "ee", {"mass": 2.0}),
     ("payload:mass=3", Payload, "ee", {"mass": 3.0}),
     ("backlash:q4", Backlash, "q4", {}),
+    ("torque_offset:q2:offset=-7000", TorqueOffset, "q2", {"offset": -7000.0}),
+    ("payload:link4:mass=2,com_y=0.05", Payload, "link4", {"com_y": 0.05}),
     ("wind:world:speed=8,seed=3", Wind, "world", {"speed": 8.0, "seed": 3}),
     ("contact::surface=true,bodies=link6", Contact, "world", {"surface": True, "bodies": "link6"}),
 ])

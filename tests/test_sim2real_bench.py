@@ -1,4 +1,4 @@
-"""``simgap sim2real-bench``: the motor-side fit speed benchmark writes its rows and ratios."""
+"""``simgap sim2real bench``: the motor-side fit speed benchmark writes its rows and ratios."""
 
 import csv
 
@@ -15,7 +15,7 @@ def test_bench_writes_both_ways_per_spring(tmp_path):
         (j, w) for j, *_ in bench.SPRINGS for w in ("False", "True"))
     assert all(float(r["cpu_s"]) > 0 and float(r["gap"]) > 0 for r in rows)
     assert summary.count("ratio") == len(bench.SPRINGS)
-    assert "simgap sim2real-bench" in (tmp_path / "sim2real_fit.md").read_text()
+    assert "simgap sim2real bench" in (tmp_path / "sim2real_fit.md").read_text()
 
 
 def test_bench_rejects_no_repetitions(tmp_path):
@@ -30,4 +30,4 @@ def test_replay_bench_times_both_ways_and_they_agree(tmp_path):
     assert all(float(r["cpu_s"]) > 0 for r in rows)
     diff = float(line.rsplit("difference ", 1)[1].split()[0])
     assert diff <= 1e-12
-    assert "simgap sim2real-bench" in (tmp_path / "sim2real_replay.md").read_text()
+    assert "simgap sim2real bench" in (tmp_path / "sim2real_replay.md").read_text()

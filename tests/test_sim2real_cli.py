@@ -45,9 +45,11 @@ def test_cli_diagnose_writes_json_and_report(tmp_path: Path, arm6) -> None:
     js, rep = tmp_path / "out.json", tmp_path / "rep"
     assert main(["diagnose", str(path), "--json", str(js), "--report", str(rep)]) == 0
     out = json.loads(js.read_text())
-    assert {"robot", "effect", "location", "parameters", "gap_before", "gap_after", "shrink",
-            "gap_metric", "ranking", "where"} <= set(out)
+    assert {"robot", "nominal", "effect", "location", "parameters", "intervals", "gap_before",
+            "gap_after", "shrink", "gap_metric", "ranking", "where"} <= set(out)
     assert out["effect"] == "payload" and (rep / "report.md").exists()
+    lo, hi = out["intervals"]["mass"]
+    assert lo <= out["parameters"]["mass"] <= hi and lo < 3.0 < hi
     assert (rep / "residual_per_joint.png").stat().st_size > 0
     assert path.read_bytes() == before  # input untouched
 
@@ -64,16 +66,47 @@ def test_cli_diagnose_rejects_short_runs_and_unknown_robots(tmp_path: Path, arm6
 
 
 def test_real_command_rejects_folders_for_all_robots(capsys, tmp_path) -> None:
-    """``sim2real-real all --out DIR`` is refused with one message (the folders name one robot)."""
-    assert main(["sim2real-real", "all", "--out", str(tmp_path)]) == 2
+    """``sim2real real all --out DIR`` is refused with one message (the folders name one robot)."""
+    assert main(["sim2real", "real", "all", "--out", str(tmp_path)]) == 2
     assert "give a robot, not 'all'" in capsys.readouterr().out
     assert not any(tmp_path.iterdir())
 
 
 def test_real_command_missing_data_is_one_clear_error(capsys, tmp_path) -> None:
     """A data folder that does not exist gives exit status 2 and names the robot."""
-    code = main(["sim2real-real", "tx40", "--data", str(tmp_path / "nope"),
+    code = main(["sim2real", "real", "tx40", "--data", str(tmp_path / "nope"),
                  "--out", str(tmp_path / "out")])
     assert code == 2
     assert "tx40" in capsys.readouterr().out
     assert not (tmp_path / "out").exists()
+
+
+def test_crane_file_names_its_nominal_model(tmp_path: Path, capsys) -> None:
+    """``simgap record --robot crane`` writes ``robot_params`` (the rigid model, pcd=0), which
+    the diagnosis then compares against and names in its JSON; without it, one clear error."""
+    out = tmp_path / "crane.npz"
+    assert main(["record", "--robot", "crane", "--seconds", "3.5", "--rate", "250",
+                 "--noise-q", "1e-5", "--out", str(out)]) == 0
+    ds = simgap.sim2real.load(out)
+    assert ds.robot_params == {"pcd": 0}
+    js = tmp_path / "crane.json"
+    assert main(["diagnose", str(out), "--json", str(js)]) == 0
+    assert json.loads(js.read_text())["nominal"] == {"pcd": 0}
+    z = dict(np.load(out))
+    z["meta"] = np.array("{}")
+    np.savez(tmp_path / "bare.npz", **z)
+    capsys.readouterr()
+    assert main(["diagnose", str(tmp_path / "bare.npz")]) == 2
+    assert "robot_params" in capsys.readouterr().err
+
+
+def test_benchmarks_are_one_command_group() -> None:
+    """``simgap sim2real`` lists check, independent, real, downstream and bench."""
+    from simgap.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    group = sub.choices["sim2real"]
+    names = next(a for a in group._actions if a.dest == "benchmark").choices
+    assert set(names) == {"check", "independent", "real", "downstream", "bench"}
+    assert {"record", "diagnose"} <= set(sub.choices)

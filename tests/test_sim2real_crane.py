@@ -69,14 +69,14 @@ def _fake_case(calls: list[int]):
 
 
 def test_check_resumes_skipping_cases_already_written(tmp_path: Path, monkeypatch) -> None:
-    """A rerun of sim2real-check runs only the cases missing from check.csv."""
+    """A rerun of ``simgap sim2real check`` runs only the cases missing from check.csv."""
     calls: list[int] = []
     monkeypatch.setattr(check, "run_case", _fake_case(calls))
     check.run_check(3, 5, tmp_path, seconds=20.0)
     assert calls == [0, 1, 2]
     check.run_check(5, 5, tmp_path, seconds=20.0)
     assert calls == [0, 1, 2, 3, 4]
-    rows = check.read_rows(tmp_path / "check.csv", 5, 20.0)
+    rows = check.read_rows(tmp_path / "check.csv", seed=5, seconds=20.0)
     assert [r["case"] for r in rows] == [0, 1, 2, 3, 4] and rows[0]["effect_ok"] is True
     check.run_check(2, 6, tmp_path, seconds=20.0)  # another seed: nothing reused
     assert calls[-2:] == [0, 1]

@@ -33,7 +33,22 @@ def test_save_and_load_round_trip(tmp_path: Path, arm6: simgap.models.Robot) -> 
     back = load(path)
     for key in ("t", "q", "qd", "u", "ee"):
         np.testing.assert_array_equal(getattr(back, key), getattr(ds, key))
-    assert back.robot == "arm6" and back.meta["effects"] == ["payload:ee:mass=1.0"]
+    assert back.robot == "arm6" and back.meta["effects"] == ["payload:ee:mass=1.0,com_x=0.0,com_y=0.0,com_z=0.0"]
+
+
+def test_link_side_encoders_round_trip_with_nan_columns(tmp_path: Path) -> None:
+    """``q_link`` with NaN columns (joints without a link encoder) and ``robot_params`` survive."""
+    z = _good()
+    link = np.full((50, 6), np.nan)
+    link[:, :3] = 0.01
+    meta = {"robot_params": {"pcd": 0}}
+    ds = Dataset("arm6", z["t"], z["q"], z["qd"], z["u"], meta=meta, q_link=link)
+    back = load(save(ds, tmp_path / "link.npz"))
+    np.testing.assert_array_equal(back.q_link, link)
+    assert list(back.link_joints) == [0, 1, 2]
+    assert back.robot_params == {"pcd": 0}
+    assert load(save(Dataset("arm6", z["t"], z["q"], z["qd"], z["u"]),
+                     tmp_path / "plain.npz")).q_link is None
 
 
 @pytest.mark.parametrize(
@@ -48,6 +63,10 @@ def test_save_and_load_round_trip(tmp_path: Path, arm6: simgap.models.Robot) -> 
         (lambda z: z.update(ee=np.zeros((50, 2))), "'ee' must have shape"),
         (lambda z: z.update(extra=np.zeros(3)), "unknown key"),
         (lambda z: z.update(robot=np.array(3.0)), r"'robot' must be a \(\) string"),
+        (lambda z: z.update(q_link=np.zeros((50, 5))), "'q_link' must have the shape"),
+        (lambda z: z.update(q_link=np.r_[np.zeros((49, 6)), np.full((1, 6), np.nan)]),
+         "allowed only as a whole column"),
+        (lambda z: z.update(meta=np.array('{"robot_params": 3}')), "'robot_params' must be"),
     ],
 )
 def test_malformed_file_is_rejected_with_one_clear_error(tmp_path: Path, edit, message) -> None:

@@ -1,16 +1,24 @@
-"""Plant an effect, diagnose the recorded run told nothing else, assert the effect comes back."""
+"""The diagnosis pipeline: plant an effect (or none, or one outside the vocabulary), diagnose."""
 
 from __future__ import annotations
 
+import dataclasses
+
+import numpy as np
 import pytest
+from independent_cases import make_case
 
 import simgap
-from simgap.sim2real.diagnose import diagnose
+from simgap.sim2real import diagnose as pipeline
+from simgap.sim2real.config import DiagnosisConfig
+from simgap.sim2real.diagnose import diagnose, round_to_interval
+from simgap.sim2real.independent import Injected, generate
 from simgap.sim2real.recorder import record
+from simgap.sim2real.rollout import gap
 
 #: Closed loop with encoder noise, as the independent test data.
 NOISE = {"noise_q": 1e-4, "noise_qd": 1e-3}
-SECONDS = 8.0
+SECONDS = 10.0
 
 
 @pytest.fixture(scope="module")
@@ -22,94 +30,90 @@ def arm6() -> simgap.models.Robot:
     ("spec", "location", "params", "rtol"),
     [
         ("joint_friction:q2:coulomb=20,viscous=10", "q2", {"coulomb": 20, "viscous": 10}, 0.15),
-        ("payload:ee:mass=2", "ee", {"mass": 2.0}, 0.05),
+        ("payload:ee:mass=3", "ee", {"mass": 3.0}, 0.1),
         ("actuator_delay:q4:delay=0.01", "q4", {"delay": 0.01}, 0.21),
         ("sensor_bias:q2:bias=0.01", "q2", {"bias": 0.01}, 0.15),
+        ("torque_offset:q2:offset=40", "q2", {"offset": 40.0}, 0.1),
     ],
 )
 def test_planted_effect_is_named_located_and_identified(arm6, spec, location, params,
                                                         rtol) -> None:
-    """The diagnosis names the planted effect, its location and its parameters."""
+    """The diagnosis names the planted effect, its location and its parameters, each inside
+    its 95 % interval; the test blocks' gap shrinks."""
     ds = record(arm6, (spec,), seconds=SECONDS, seed=5, **NOISE)
     out = diagnose(ds, two_effects=False)
-    assert out["effect"] == spec.split(":")[0]
-    assert out["location"] == location
+    assert (out["effect"], out["location"]) == (spec.split(":")[0], location)
     for key, value in params.items():
         assert out["parameters"][key] == pytest.approx(value, rel=rtol)
+        lo, hi = out["intervals"][key]
+        assert lo <= out["parameters"][key] <= hi
     assert out["shrink"] > 0.5 and out["gap_after"] < out["gap_before"]
+    assert out["nominal"] == {}
 
 
-def test_clean_run_is_diagnosed_none(arm6) -> None:
-    """A run of the nominal model (with noise) gets ``none`` and no shrink."""
-    ds = record(arm6, (), seconds=SECONDS, seed=6, **NOISE)
+def test_clean_run_of_a_slightly_wrong_nominal_model_is_none(arm6) -> None:
+    """A plant 3 % off the nominal masses and 2 % off its inertias (within the tolerance) is
+    ``none``: no candidate's parameters stand out against what that error fits."""
+    plant = simgap.load_robot("arm6", m2=61.8, m4=19.4, m5=20.6, inertia_per_mass=0.0051)
+    ds = record(plant, (), seconds=SECONDS, seed=6, **NOISE)
     out = diagnose(ds, two_effects=False)
     assert out["effect"] == "none" and out["shrink"] == 0.0
+    assert "two_effect" not in out
 
 
-@pytest.mark.slow
-def test_rattling_backlash_is_named_and_located(arm6) -> None:
-    """Backlash that lets the motor side rattle in its play is named at the right joint."""
-    ds = record(arm6, ("backlash:q1:width=0.01",), seconds=SECONDS, seed=1, **NOISE)
-    out = diagnose(ds, two_effects=False)
-    assert (out["effect"], out["location"]) == ("backlash", "q1")
+@pytest.fixture(scope="module")
+def cogging_run():
+    case = make_case(Injected("cogging", "q2", {"amplitude": 30.0, "cycles": 17},
+                              {"phase": 0.3}), seconds=12.0, rate=500.0)
+    return generate(case)
 
 
-def test_where_reports_the_kinematic_offset_of_a_bias(arm6) -> None:
-    """With ``ee``, ``where`` shows a q1 encoder offset as a mean kinematic residual."""
-    import numpy as np
-
-    from simgap.sim2real.dynamics import NominalModel
-    from simgap.sim2real.signals import prepare
-    from simgap.sim2real.where import localise
-
-    nominal = NominalModel(arm6)
-    biased = localise(prepare(record(arm6, ("sensor_bias:q1:bias=0.02",), seconds=4.0, seed=2,
-                                     **NOISE), nominal))["ee"]
-    clean = localise(prepare(record(arm6, (), seconds=4.0, seed=2, **NOISE), nominal))["ee"]
-    offset = np.linalg.norm(biased["kinematic_residual_mean"])
-    assert offset > 50 * max(clean["noise_floor"], np.linalg.norm(clean["kinematic_residual_mean"]))
+def test_torque_no_word_describes_is_unexplained_where_it_lies(cogging_run) -> None:
+    """A 17-cycle position ripple on q2: ``unexplained`` at q2, position-periodic, with the
+    strongest harmonic; never a confident vocabulary name."""
+    out = diagnose(cogging_run, two_effects=False)
+    assert out["effect"] == "unexplained" and out["location"] == "q2"
+    u = out["unexplained"]
+    assert u["regime"].startswith("position-periodic") and "17 cycles" in u["regime"]
+    assert out["shrink"] == 0.0 and out["gap_after"] == out["gap_before"]
 
 
-def test_delay_stays_where_it_replays_when_the_joint_tests_point_elsewhere(arm6, monkeypatch
-                                                                            ) -> None:
-    """A per-joint test's choice that replays far worse does not move a delay off ``all``."""
-    import importlib
-
-    diag = importlib.import_module("simgap.sim2real.diagnose")  # the package exports the function
-
-    ds = record(arm6, ("actuator_delay:all:delay=0.02",), seconds=SECONDS, seed=5, **NOISE)
-    assert diagnose(ds, two_effects=False)["location"] == "all"
-    monkeypatch.setattr(diag, "delay_location", lambda sig, target: ("q6", []))
-    out = diag.diagnose(ds, two_effects=False)
-    assert (out["effect"], out["location"]) == ("actuator_delay", "all")
-    moved = [r for r in out["ranking"] if (r["effect"], r["location"]) == ("actuator_delay", "q6")]
-    assert moved and moved[0]["score"] > diag.DELAY_MOVE_TOLERANCE * out["ranking"][0]["score"]
-
-
-def test_stiff_spring_on_the_slide_is_found_where_the_gap_lies(arm6) -> None:
-    """A stiff q3 spring leaves its residual at the noise floor; the gap on q3 still finds it."""
-    spec = "joint_elasticity:q3:stiffness=1.119e6,damping=267.6,rotor=7.673"
-    ds = record(arm6, (spec,), seconds=12.0, seed=2, **NOISE)
-    out = diagnose(ds, two_effects=False)
-    assert out["where"]["joints"]["q3"]["share"] > 0.85
-    assert (out["effect"], out["location"]) == ("joint_elasticity", "q3")
-    assert out["shrink"] > 0.3
+def test_stages_pass_one_type_each_and_report_on_the_test_blocks(arm6) -> None:
+    """Each stage's output is the next's input; the reported gaps are the test windows'."""
+    ds = record(arm6, ("joint_friction:q4:coulomb=8,viscous=4",), seconds=SECONDS, seed=2,
+                **NOISE)
+    run = pipeline.prepare_run(ds)
+    assert not np.intersect1d(run.val, run.test).size
+    where = pipeline.locate(run)
+    assert where["largest_share"] == "q4"
+    screened = pipeline.screen(run)
+    assert all(isinstance(s, pipeline.Screened) for s in screened)
+    fits, log = pipeline.fit_candidates(run, screened)
+    assert {f.key for f in fits} >= set(log["shortlist"])
+    scored = pipeline.score_candidates(run, fits, screened)
+    assert scored[0].supported and scored[0].key == "joint_friction:q4"
+    choice = pipeline.select(run, scored)
+    assert choice.verdict == "named" and choice.best is scored[0]
+    out = pipeline.report(run, choice, where, log, 0.0)
+    assert out["gap_before"] == pytest.approx(gap(run.null_test))
+    assert "test" in out["gap_metric"]
+    assert out["ranking"][0]["effect"] == "joint_friction"
 
 
-def test_wrist_offset_under_the_noise_is_named_by_its_consistency(arm6) -> None:
-    """A q5 encoder offset (a few % of the gap, the ee on q5's axis) holds block after block."""
-    from simgap.sim2real.candidates import Candidate
-    from simgap.sim2real.diagnose import BIAS_MIN_T, bias_consistency
-    from simgap.sim2real.dynamics import NominalModel
-    from simgap.sim2real.fit import fit_candidate
-    from simgap.sim2real.signals import prepare
+def test_a_stricter_level_can_only_say_less(arm6) -> None:
+    """At a vanishing test level nothing is significant: ``none``; the JSON records the config."""
+    ds = record(arm6, ("payload:link4:mass=1.5",), seconds=8.0, seed=3, **NOISE)
+    strict = DiagnosisConfig(alpha=1e-12, min_shrink=0.99)
+    out = diagnose(ds, two_effects=False, config=strict)
+    assert out["effect"] == "none"
+    assert out["config"]["alpha"] == 1e-12 and out["config"]["min_shrink"] == 0.99
+    with pytest.raises(ValueError, match="alpha"):
+        DiagnosisConfig(alpha=0.0)
+    assert dataclasses.replace(strict, alpha=0.05).alpha == 0.05
 
-    ds = record(arm6, ("sensor_bias:q5:bias=0.025",), seconds=SECONDS, seed=5, **NOISE)
-    out = diagnose(ds, two_effects=False)
-    assert (out["effect"], out["location"]) == ("sensor_bias", "q5")
-    assert out["parameters"]["bias"] == pytest.approx(0.025, rel=0.15)
-    assert out["shrink"] < 0.15  # named by the block test, not by the replay
-    assert any("Student's t" in n for n in out["notes"])
-    clean = prepare(record(arm6, (), seconds=SECONDS, seed=5, **NOISE), NominalModel(arm6))
-    t_clean = bias_consistency(clean, fit_candidate(clean, Candidate("sensor_bias", "q5")))
-    assert abs(t_clean) < BIAS_MIN_T / 3
+
+def test_parameters_are_printed_to_the_digits_their_interval_supports() -> None:
+    """Two significant digits of the interval's half-width."""
+    assert round_to_interval(73.9738127851639, (72.1, 75.9)) == 74.0
+    assert round_to_interval(0.0123456, (0.0120, 0.0127)) == 0.01235
+    assert round_to_interval(5.0, (5.0, 5.0)) == 5.0

@@ -36,12 +36,14 @@ def _states(robot, rng, k=6):
         yield rng.uniform(lo, hi), *rng.normal(size=(2, 6))
 
 
-@pytest.mark.parametrize(("body", "mass"), [("ee", 5.0), ("link3", 2.5)])
-def test_payload_chain_equals_mujoco_plant(robot, body, mass):
+@pytest.mark.parametrize(("body", "mass", "com"), [("ee", 5.0, (0, 0, 0)),
+                                                    ("link3", 2.5, (0.05, -0.1, 0.02))])
+def test_payload_chain_equals_mujoco_plant(robot, body, mass, com):
     """The payload chain's analytic inverse dynamics equal mj_inverse of the payload plant to 1e-8."""
-    corrected = correction(robot, (Payload(location=body, mass=mass),)).robot
+    payload = Payload(location=body, mass=mass, com_x=com[0], com_y=com[1], com_z=com[2])
+    corrected = correction(robot, (payload,)).robot
     an = corrected.analytic()
-    plant = Plant(robot, (Payload(location=body, mass=mass),))
+    plant = Plant(robot, (payload,))
     nominal = robot.analytic()
     moved = 0.0
     for q, qd, qdd in _states(robot, np.random.default_rng(1)):
@@ -246,3 +248,15 @@ def test_transmission_resonance_is_the_motor_on_spring_frequency(robot):
     assert np.isclose(res[1], np.sqrt(1e5 * (1 / 5 + 1 / m22)) / (2 * np.pi))
     assert np.all(np.isinf(np.delete(res, 1)))
     assert np.all(np.isinf(transmission_resonance_hz(correction(robot, ("payload:ee:mass=1",)))))
+
+
+def test_torque_offset_enters_the_mpc_model_as_a_constant_force(robot):
+    """A diagnosed torque offset becomes the OCP's constant extra force on its joint."""
+    from simgap.models.effects import TorqueOffset
+
+    corr = correction(robot, (TorqueOffset("q2", offset=30.0),))
+    np.testing.assert_array_equal(corr.offset, [0, 30.0, 0, 0, 0, 0])
+    force = friction_force(corr.coulomb, corr.viscous, np.full(6, 0.1), corr.offset)
+    np.testing.assert_allclose(np.asarray(force(np.zeros(6), np.zeros(6))).ravel(),
+                               [0, 30.0, 0, 0, 0, 0])
+    assert effects_from_diagnosis({"effect": "unexplained", "location": "q2"}, robot) == ()

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 import simgap
-from simgap.sim2real.diagnose import diagnose
 from simgap.sim2real.dynamics import NominalModel
 from simgap.sim2real.recorder import record
 from simgap.sim2real.signals import forward_kinematics, free_link, prepare
@@ -76,40 +75,3 @@ def test_link_angle_off_its_encoder_is_taken_off_the_kinematic_residual(clean_si
                               - forward_kinematics(sig.nominal, sig.dataset.q))
     seen = free_link(off, "q2").ee_res - before
     assert np.sqrt(np.mean(seen**2)) > 0.5 * 5e-3 / np.sqrt(3)
-
-
-def test_payload_after_a_rattling_play_is_the_second_effect(arm6) -> None:
-    """q1 gear play plus a 1.36 kg payload on link5: both found, the mass within 15 %.
-
-    (sim2real-check case 24's run: the rattling q1 couples into every joint's residual far
-    above the payload's forces and holds the whole replay gap, which the payload moves by
-    0.2 %; on what the free q1 link leaves, the payload explains 99.5 % of the held-out
-    residual, and the other joints replay 2 to 3 times closer with it.)
-    """
-    ds = record(arm6, ("backlash:q1:width=0.009115", "payload:link5:mass=1.36"),
-                seconds=20.0, seed=873548035, **NOISE)
-    out = diagnose(ds)
-    assert (out["effect"], out["location"]) == ("backlash", "q1")
-    pair = out["two_effect"]["effects"]
-    assert [(e["effect"], e["location"]) for e in pair] == [("backlash", "q1"),
-                                                           ("payload", "link5")]
-    assert pair[1]["parameters"]["mass"] == pytest.approx(1.36, rel=0.15)
-    assert "joints it leaves free" in out["two_effect"]["notes"][0]
-
-
-def test_offset_after_a_spring_is_seen_on_what_its_link_leaves_of_ee(arm6) -> None:
-    """A 9.6 mm q3 offset under a q2 transmission spring: found on ee once q2's link is free.
-
-    (sim2real-check case 47's run: the deflected spring moves the end effector as an encoder
-    offset on q2 would, so the kinematic residual was no evidence of an offset at all.)
-    """
-    ds = record(arm6, ("sensor_bias:q3:bias=0.009634",
-                       "joint_elasticity:q2:stiffness=44120,damping=134.2,rotor=9.541"),
-                seconds=20.0, seed=1019859159, **NOISE)
-    out = diagnose(ds)
-    pair = out["two_effect"]["effects"]
-    assert {(e["effect"], e["location"]) for e in pair} == {("joint_elasticity", "q2"),
-                                                            ("sensor_bias", "q3")}
-    bias = next(e for e in pair if e["effect"] == "sensor_bias")["parameters"]["bias"]
-    assert bias == pytest.approx(0.009634, rel=0.15)
-    assert out["two_effect"]["gap_after"] < out["gap_after"]

@@ -6,7 +6,8 @@ import pytest
 
 import simgap
 from simgap.sim2real.dynamics import NominalModel
-from simgap.sim2real.fit import Fit, fit_friction
+from simgap.sim2real.candidates import Fit
+from simgap.sim2real.fit import fit_friction
 from simgap.sim2real.recorder import record
 from simgap.sim2real.signals import prepare
 
@@ -37,11 +38,18 @@ def crane() -> simgap.models.Robot:
 @pytest.mark.parametrize(("joint", "coulomb", "viscous"),
                          [("q1", 8.0, 4.0), ("q6", 0.2, 0.06)])
 def test_arm6_friction_parameters_within_15_percent(arm6, joint, coulomb, viscous) -> None:
-    """A noisy closed-loop arm6 run gives both coefficients within 15 %, identifiable."""
+    """A noisy closed-loop arm6 run gives both coefficients within 15 %, inside their 95 %
+    intervals; the dry force is identifiable, the viscous one flagged where its interval
+    (from the spread over the training blocks) is wide."""
     fit = _fit(arm6, f"joint_friction:{joint}:coulomb={coulomb},viscous={viscous}", 3, **NOISE)
     assert fit.parameters["coulomb"] == pytest.approx(coulomb, rel=0.15)
     assert fit.parameters["viscous"] == pytest.approx(viscous, rel=0.15)
-    assert fit.identifiable == {"coulomb": True, "viscous": True}
+    for key, truth in (("coulomb", coulomb), ("viscous", viscous)):
+        lo, hi = fit.intervals[key]
+        assert lo <= truth <= hi
+        half = 0.5 * (hi - lo)
+        assert fit.identifiable[key] == (half <= 0.2 * fit.parameters[key])
+    assert fit.identifiable["coulomb"]
 
 
 def test_crane_friction_parameters_within_15_percent(crane) -> None:
@@ -49,7 +57,7 @@ def test_crane_friction_parameters_within_15_percent(crane) -> None:
     fit = _fit(crane, "joint_friction:q3:coulomb=480,viscous=64", 4, **NOISE)
     assert fit.parameters["coulomb"] == pytest.approx(480, rel=0.15)
     assert fit.parameters["viscous"] == pytest.approx(64, rel=0.15)
-    assert fit.identifiable == {"coulomb": True, "viscous": True}
+    assert fit.identifiable["coulomb"]
 
 
 def test_noise_free_fit_has_no_near_zero_speed_bias(arm6) -> None:

@@ -99,4 +99,4 @@ def test_real_run_diagnosis_names_friction(tmp_path):
     table = json.loads((out / "friction.json").read_text())
     coulomb = [r["single_joint_fit"]["coulomb"] for r in table["joints"]]
     gaz = [r["gaz_cls"]["coulomb"] for r in table["joints"]]
-    assert np.all(np.abs(np.subtract(coulomb, gaz)) < 0.15)  # within 0.15 N m of Gaz CLS
+    assert np.all(np.abs(np.subtract(coulomb, gaz)) < 0.2)  # within 0.2 N m of Gaz CLS

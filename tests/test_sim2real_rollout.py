@@ -21,7 +21,7 @@ def sig():
 
 def _both(sig, effects, hidden=None, ee=False, bias=None):
     """(python loop, batched) errors of one hypothesis on the run's training windows."""
-    horizon = int(round(rollout.HORIZON / sig.dt))
+    horizon = sig.horizon
     starts = rollout.window_starts(sig, sig.train, horizon)
     plant = Plant(sig.nominal.robot, effects)
     n_sub = rollout.substeps(plant.model, sig.dt)
@@ -81,3 +81,27 @@ def test_cached_plant_is_reused_per_sample_time_only(sig):
     assert slow.model.opt.timestep == pytest.approx(0.002)
     other = (Backlash(location="q3", width=0.02, rotor=0.01),)
     assert rollout.cached_plant(robot, other, 0.002) is not slow
+
+
+def test_fractional_delay_interpolates_between_samples():
+    """A delay of 2.25 samples is three quarters of the 2-sample and a quarter of the 3-sample."""
+    u = np.arange(20.0)[:, None] * np.array([1.0, 2.0])
+    late = rollout.shifted_inputs(u, np.array([2.25, 0.0]))
+    np.testing.assert_allclose(late[5:, 0], 0.75 * u[3:-2, 0] + 0.25 * u[2:-3, 0])
+    np.testing.assert_array_equal(late[:, 1], u[:, 1])
+    np.testing.assert_array_equal(late[:2, 0], 0.0)
+
+
+def test_added_force_replays_as_a_torque_offset(sig):
+    """``u_add`` acts as a torque beside the commands, in both the batched and the step loop."""
+    from simgap.models.effects import TorqueOffset
+    from simgap.sim2real.rollout import Hypothesis, rollout_errors
+
+    add = np.zeros_like(sig.dataset.u)
+    add[:, 1] = 25.0
+    starts = rollout.window_starts(sig, sig.train, sig.horizon)[:5]
+    via_add = rollout_errors(sig, Hypothesis(u_add=add), starts, sig.horizon)
+    via_effect = rollout_errors(sig, Hypothesis((TorqueOffset("q2", offset=25.0),)), starts,
+                                sig.horizon)
+    np.testing.assert_allclose(via_add, via_effect, atol=1e-9)
+    assert not np.allclose(via_add, rollout_errors(sig, Hypothesis(), starts, sig.horizon))

@@ -9,13 +9,14 @@ from simgap.models.effects import ActuatorDelay, LinkElasticity, SensorBias
 from simgap.sim2real.diagnose import nominal_robot
 from simgap.sim2real.dynamics import NominalModel
 from simgap.sim2real.independent import Case, generate
+from simgap.sim2real.config import DiagnosisConfig
 from simgap.sim2real.recorder import record
-from simgap.sim2real.signals import EDGE_PERIODS, prepare, velocity_lag
+from simgap.sim2real.signals import prepare, split, velocity_lag
 from simgap.sim2real.truth_replay import truth_shrink
 
 
 def _case(**kw) -> Case:
-    return make_case(**{"rate": 500.0, "ee": "none", "seconds": 4.0, "seed": 5, **kw})
+    return make_case(**{"rate": 500.0, "ee_noise": None, "seconds": 4.0, "seed": 5, **kw})
 
 
 @pytest.fixture(scope="module")
@@ -23,9 +24,21 @@ def arm6_model() -> NominalModel:
     return NominalModel(nominal_robot("arm6"))
 
 
+def test_split_alternates_train_validation_train_test_blocks():
+    """Blocks of 1 s go train, validation, train, test; shorter runs get shorter blocks."""
+    cfg = DiagnosisConfig()
+    role, block = split(20_000, 0.001, cfg)
+    assert block == pytest.approx(1.0)
+    firsts = role[::1000][:8].tolist()
+    assert firsts == [0, 1, 0, 2, 0, 1, 0, 2]
+    assert np.mean(role == 0) == pytest.approx(0.5) and np.mean(role == 2) == pytest.approx(0.25)
+    _, short = split(4000, 0.002, cfg)  # an 8 s run: 20 blocks of 0.4 s
+    assert short == pytest.approx(0.4)
+
+
 def test_low_passed_velocity_is_replaced_by_backward_differences(arm6_model):
     """A qd low-passed at 80 Hz lags ~1.5 samples at 500 Hz: q's differences replace it."""
-    ds = generate(_case(qd_source="diff_lp"))
+    ds = generate(_case(qd_source="diff_lp", qd_filter_hz=80.0))
     assert velocity_lag(ds.q, ds.qd, ds.dt, 15.0) > 1.2 * ds.dt
     sig = prepare(ds, arm6_model)
     assert sig.qd_note is not None and "lags" in sig.qd_note
@@ -33,7 +46,7 @@ def test_low_passed_velocity_is_replaced_by_backward_differences(arm6_model):
     assert not np.array_equal(ds.qd, sig.dataset.qd)  # the caller's run is untouched
 
 
-@pytest.mark.parametrize("source", ["sensor", "diff"])
+@pytest.mark.parametrize("source", ["tachometer", "diff"])
 def test_sensor_and_backward_difference_velocities_are_kept(arm6_model, source):
     """A velocity sensor (no lag) and a backward difference (half a sample) are used as is."""
     ds = generate(_case(qd_source=source))
@@ -42,14 +55,16 @@ def test_sensor_and_backward_difference_velocities_are_kept(arm6_model, source):
     np.testing.assert_array_equal(sig.dataset.qd, ds.qd)
 
 
-def test_filter_edges_are_in_neither_split(arm6_model):
-    """Rows within EDGE_PERIODS cutoff periods of either end are neither fitted nor tested."""
+def test_filter_edges_are_in_no_split_and_the_splits_are_disjoint(arm6_model):
+    """Rows within ``edge_periods`` cutoff periods of either end are neither fitted nor tested."""
     ds = generate(_case(rate=1000.0))
     sig = prepare(ds, arm6_model)
-    edge = int(np.ceil(EDGE_PERIODS / (sig.cutoff * sig.dt)))
-    used = sig.train | sig.test
+    edge = int(np.ceil(sig.cfg.edge_periods / (sig.cutoff * sig.dt)))
+    used = sig.train | sig.val | sig.test
     assert not used[:edge].any() and not used[-edge:].any()
     assert used[edge:-edge].mean() > 0.9
+    assert not (sig.train & sig.val).any() and not (sig.val & sig.test).any()
+    assert not (sig.train & sig.test).any()
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +75,7 @@ def arm6_delayed():
 
 
 def test_true_delay_replay_shrinks_the_gap(arm6_delayed):
-    """Replaying the run's own delay removes most of its held-out gap; a wrong one does not."""
+    """Replaying the run's own delay removes most of its test gap; a wrong one does not."""
     _, eff, ds = arm6_delayed
     assert truth_shrink(ds, [eff]) > 0.8
     assert truth_shrink(ds, [SensorBias(location="q4", bias=1e-4)]) < 0.15

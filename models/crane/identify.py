@@ -180,11 +180,18 @@ def fit_pcd_model(params: dict, k: int, run: Run, max_nfev: int = 40
                                                                           np.full(k, band)])
     robot = _model(params, k, sol.x)
     rms, peak = tip_error(replay(robot, run), run)
+    # linearised covariance of theta: tip errors of one run are correlated in time, so the
+    # samples are thinned to one per 0.1 s (the boom's sway period is ~1 s)
+    dof = max(sol.fun.size - sol.x.size, 1)
+    thin = max(1, int(round(0.1 / float(np.mean(np.diff(run.t))))))
+    s2 = float(np.sum(sol.fun**2)) / dof
+    cov = s2 * thin * np.linalg.pinv(sol.jac.T @ sol.jac)
     return robot, {
         "k": k, "nfev": int(sol.nfev), "default_tip_rms_m": default_rms, "tip_rms_m": rms,
         "tip_max_m": peak,
         "alpha": np.exp(sol.x[: 2 * k]).tolist(), "beta": np.exp(sol.x[2 * k : 4 * k]).tolist(),
         "pcd_positions": sol.x[4 * k :].tolist(), "fit_s": time.perf_counter() - start,
+        "theta": sol.x.tolist(), "theta_cov": cov.tolist(),
     }
 
 

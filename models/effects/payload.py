@@ -1,4 +1,4 @@
-"""``payload``: an extra mass carried by a body (by default the gripper ``ee``)."""
+"""``payload``: an extra mass carried by a body (by default the gripper ``ee``), at an offset."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ PAYLOAD_RADIUS = 0.05
 
 @dataclass(frozen=True)
 class Payload(Effect):
-    """A point-like mass rigidly attached at the origin of body ``location``.
+    """A compact mass rigidly attached to body ``location``, centred at ``com`` in its frame.
 
     Added as a child body ``<location>_payload`` with an explicit inertial (the rest of the
     nominal model is untouched) and a massless, non-colliding sphere to show it.
@@ -28,12 +28,22 @@ class Payload(Effect):
     Args:
         location: a body of the robot (default the end effector ``ee``).
         mass: payload mass, kg (>= 0).
+        com_x, com_y, com_z: its centre of mass in the body's frame, m (default: the
+            body's origin).
 
     """
 
     name: ClassVar[str] = "payload"
     location: str = "ee"
     mass: float = 2.0
+    com_x: float = 0.0
+    com_y: float = 0.0
+    com_z: float = 0.0
+
+    @property
+    def com(self) -> np.ndarray:
+        """The centre of mass in the body's frame, m."""
+        return np.array([self.com_x, self.com_y, self.com_z], float)
 
     def validate(self, robot: Robot) -> None:
         """Check the body exists and the mass is finite and >= 0."""
@@ -46,7 +56,7 @@ class Payload(Effect):
         """Add the payload body under ``location``."""
         if self.mass == 0:
             return
-        body = spec.body(self.location).add_body(name=f"{self.location}_payload")
+        body = spec.body(self.location).add_body(name=f"{self.location}_payload", pos=self.com)
         body.explicitinertial = True
         body.mass = float(self.mass)
         body.ipos = np.zeros(3)

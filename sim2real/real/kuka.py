@@ -4,9 +4,10 @@ Reads ``trajectory_{A,B,C}_rec.csv`` (the exported ``rec`` struct, 250 Hz, 10 s)
 shared data folder at run time; nothing is copied. Conversion:
 
 * ``q``: the motor encoders expressed on the link side (``pos_motor_deg``, already divided
-  by the gear ratio), in rad: what a robot with motor encoders only sees. The link-side
-  (secondary) encoders of axes 1-3 are returned separately by :func:`link_side`, to check
-  an elasticity or backlash finding against the measured motor-link deflection.
+  by the gear ratio), in rad: what a robot with motor encoders only sees.
+* ``q_link``: the link-side (secondary) encoders of axes 1-3 (``pos_link_se_deg``), rad,
+  NaN on axes 4-6, which have none (CONTRACTS section 4): the transmission's deflection
+  ``q - q_link`` is measured there.
 * ``qd``: central differences of ``q`` (the recorded motor velocity is a backward
   difference, one sample late), low-passed zero-phase at :data:`QD_CUTOFF` Hz.
 * ``u``: the link-side joint torque, ``torque_abs_Nm`` (motor side) times the gear ratio
@@ -63,14 +64,17 @@ def load_run(run: str, data: str | Path = DATA) -> Dataset:
     q = np.deg2rad(_columns(table, col, "pos_motor_deg"))
     gear = np.asarray(Kr300Params().gear_ratio)
     u = _columns(table, col, "torque_abs_Nm") * gear
+    link = np.full_like(q, np.nan)
+    link[:, :3] = np.deg2rad(_columns(table, col, "pos_link_se_deg")[:, :3])
     meta = {
         "source": SOURCE, "run": run, "file": f"trajectory_{run}_rec.csv",
         "q": "motor encoder / gear ratio (link side), rad",
         "qd": f"central difference of q, zero-phase Butterworth(2) low-pass {QD_CUTOFF:g} Hz",
         "u": "measured motor torque torque_abs_Nm times gear ratio G, N m (link side)",
-        "gear_ratio": gear.tolist(),
+        "q_link": "link-side encoders pos_link_se_deg of axes 1-3, rad (NaN on 4-6)",
+        "gear_ratio": gear.tolist(), "robot_params": {},
     }
-    return Dataset("kr300", t, q, differentiate(q, dt, QD_CUTOFF), u, meta=meta)
+    return Dataset("kr300", t, q, differentiate(q, dt, QD_CUTOFF), u, meta=meta, q_link=link)
 
 
 def link_side(run: str, data: str | Path = DATA) -> dict[str, np.ndarray]:

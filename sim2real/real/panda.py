@@ -113,7 +113,7 @@ def load_panda(data: str | Path = DEFAULT_DATA, rate: float = DEFAULT_RATE) -> D
     q, qd, u = np.split(out, 3, axis=1)
     step = np.diff(t)
     meta = {
-        "source": SOURCE,
+        "source": SOURCE, "robot_params": {"timestep": 1.0 / rate},
         "files": sorted(FILES.values()),
         "data_folder": str(Path(data)),
         "u": "measured link-side joint torque (Panda joint torque sensors), N m, gravity included",

@@ -27,9 +27,9 @@ from simgap.models.effects import JointFriction
 from simgap.sim2real.candidates import Candidate
 from simgap.sim2real.diagnose import diagnose
 from simgap.sim2real.dynamics import NominalModel
-from simgap.sim2real.fit import fit_candidate
 from simgap.sim2real.real.panda import DEFAULT_DATA, DEFAULT_RATE, load_panda
-from simgap.sim2real.rollout import HORIZON, Hypothesis, rollout_errors, window_starts
+from simgap.sim2real.registry import fit_candidate, replay
+from simgap.sim2real.rollout import Hypothesis, rollout_errors, window_starts
 from simgap.sim2real.signals import Signals, prepare
 
 DEFAULT_OUT = Path("results/sim2real/real/panda")
@@ -152,7 +152,7 @@ def _plot(path: Path, names: tuple[str, ...], before: np.ndarray, after: np.ndar
     ax.bar(x, after, w, label="+ diagnosed friction")
     ax.bar(x + w, gaz, w, label="+ Gaz CLS friction")
     ax.set_xticks(x, names)
-    ax.set_ylabel(f"held-out open-loop position error RMS over {HORIZON:g} s (rad)")
+    ax.set_ylabel("test-block open-loop position error RMS over 0.1 s (rad)")
     ax.set_title("multi-step residual per joint")
     ax.legend(fontsize=8)
     ax = axes[1]
@@ -187,8 +187,9 @@ def _readme(result: dict[str, Any], table: dict[str, Any], meta: dict[str, Any],
         f"shrink **{result['shrink']:.1%}**",
         f"- gap metric: {result['gap_metric']}",
         f"- second effect: {second}"
-        + "".join(f"; tried {c['effect']}:{c['location']} (drop {c['relative_drop']:.0%}, "
-                  f"t {c['t']:.2f})" for c in result.get("two_effect_search", [])[:3]),
+        + "".join(f"; tried {c['effect']}:{c['location']} (validation gain over the first "
+                  f"{c['gain_over_first']:.0%}, t {c['t']:.2f})"
+                  for c in result.get("two_effect_search", [])[:3]),
         f"- not identifiable: {', '.join(result.get('not_identifiable', [])) or '-'}",
         f"- CPU: {result['cpu_seconds']:.1f} s for the diagnosis, {cpu:.1f} s for the whole "
         "run (one core)",
@@ -284,14 +285,14 @@ def run_panda(out_dir: str | os.PathLike[str] = DEFAULT_OUT, data: str | os.Path
     robot = load_robot("panda", timestep=ds.dt)  # one MuJoCo step per sample
     result = diagnose(ds, robot)
     sig = prepare(ds, NominalModel(robot))
-    horizon = int(round(HORIZON / sig.dt))
+    horizon = sig.horizon
     starts = window_starts(sig, sig.test, horizon)
     table = friction_table(sig, gaz_friction(data), result, starts, horizon)
-    best = fit_candidate(sig, Candidate(result["effect"], result["location"])) if result[
-        "effect"] != "none" else None
+    named = result["effect"] not in ("none", "unexplained")
+    best = fit_candidate(sig, Candidate(result["effect"], result["location"])) if named else None
     before = _per_joint_rms(rollout_errors(sig, Hypothesis(), starts, horizon))
-    after = (_per_joint_rms(rollout_errors(sig, best.hypothesis, starts, horizon))
-             if best is not None else before)
+    after = (_per_joint_rms(rollout_errors(sig, replay(sig, [result]), starts, horizon))
+             if named else before)
     te = sig.test
     torque = {
         "nominal": np.sqrt(np.mean(sig.ef[te] ** 2, axis=0)),

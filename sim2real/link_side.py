@@ -1,0 +1,130 @@
+"""Transmissions seen directly: a run with link-side (secondary) encoders, ``q_link``.
+
+Where a joint has both encoders, its transmission's deflection ``q - q_link`` (motor minus
+link) is measured, and so is what the link needs: the torque ``tau_l`` of the nominal
+inverse dynamics with the measured link positions in place of the motor ones. A spring
+passes ``tau_l = k (d - d0) + b dd/dt`` (``d0``: the encoders' zero offset); a play adds a
+dead zone, ``d = tau_l / k + w/2 sign(tau_l) + d0``. Both are linear regressions on the
+training rows (:func:`fit_transmission`); the rotor's inertia is what the motor torque
+``u - tau_l`` accelerates. The fitted spring (or play) is replayed from the *measured* link
+state, so no observer is needed (:func:`link_fit`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.stats
+
+from simgap.models.effects import Backlash, JointElasticity
+from simgap.sim2real.candidates import Candidate, Fit
+from simgap.sim2real.rollout import Hypothesis, cached_plant
+from simgap.sim2real.signals import Signals
+
+
+def link_joints(sig: Signals) -> list[str]:
+    """Joints with a link-side encoder."""
+    names = sig.nominal.robot.joint_names
+    return [names[j] for j in sig.dataset.link_joints]
+
+
+def _link_state(sig: Signals) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Positions, velocities and accelerations with the link-side readings where there are."""
+    ds = sig.dataset
+    cols = ds.link_joints
+    q = sig.qf.copy()
+    q[:, cols] = sig.lp(ds.q_link[:, cols])
+    qd = np.gradient(q, sig.dt, axis=0)
+    qdd = np.gradient(qd, sig.dt, axis=0)
+    return q, qd, qdd
+
+
+def fit_transmission(sig: Signals, joint: str) -> dict[str, Any]:
+    """Stiffness, damping, play and rotor of ``joint``'s transmission (see module).
+
+    Returns:
+        ``stiffness`` (N m/rad or N/m), ``damping``, ``width`` (the play, rad or m, 0 when
+        its sign term is not significant at ``cfg.alpha``), ``rotor`` and their 95 %
+        intervals, the deflection's RMS and its correlation with the link torque.
+
+    """
+    names = sig.nominal.robot.joint_names
+    j = names.index(joint)
+    q, qd, qdd = _link_state(sig)
+    tau = sig.nominal.inverse_dynamics(q[:-1], qd[:-1], qdd[:-1])[:, j]
+    defl = sig.lp(sig.dataset.q[:, j] - sig.dataset.q_link[:, j])[:-1]
+    rate = np.gradient(defl, sig.dt)
+    tr = sig.train
+    c = min(1.0, 2 * sig.cutoff * sig.dt)
+    # spring: tau = k d + b dd/dt + e0
+    x = np.stack([defl, rate, np.ones_like(defl)], axis=1)[tr]
+    theta, res, *_ = np.linalg.lstsq(x, tau[tr], rcond=None)
+    s2 = float(np.sum((tau[tr] - x @ theta) ** 2)) / max(tr.sum() * c - 3, 1)
+    cov = s2 / c * np.linalg.pinv(x.T @ x)
+    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    k, b = float(theta[0]), float(theta[1])
+    # play: d = tau / k + (w / 2) sign(tau) + d0 (a dead zone the deflection crosses)
+    scale = max(float(np.std(tau[tr])), 1e-12)
+    xs = np.stack([tau, np.tanh(tau / (0.02 * scale)), np.ones_like(tau)], axis=1)[tr]
+    th2, *_ = np.linalg.lstsq(xs, defl[tr], rcond=None)
+    s2b = float(np.sum((defl[tr] - xs @ th2) ** 2)) / max(tr.sum() * c - 3, 1)
+    se2 = np.sqrt(np.maximum(np.diag(s2b / c * np.linalg.pinv(xs.T @ xs)), 0.0))
+    half = float(th2[1])
+    play = half > 0 and scipy.stats.norm.sf(half / max(se2[1], 1e-300)) < sig.cfg.alpha
+    # rotor: u - tau = J_r a_motor (+ what the motor's own friction adds)
+    a_m = sig.lp(sig.a[:, j])
+    load = sig.lp(sig.u[:, j]) - tau
+    rotor = float(np.dot(a_m[tr], load[tr]) / max(np.dot(a_m[tr], a_m[tr]), 1e-300))
+    corr = float(np.corrcoef(defl[tr], tau[tr])[0, 1]) if np.std(defl[tr]) > 0 else 0.0
+    return {
+        "joint": joint, "stiffness": k, "damping": b, "width": 2 * half if play else 0.0,
+        "rotor": rotor,
+        "intervals": {"stiffness": [k - 1.96 * se[0], k + 1.96 * se[0]],
+                      "damping": [b - 1.96 * se[1], b + 1.96 * se[1]],
+                      "width": [2 * (half - 1.96 * se2[1]), 2 * (half + 1.96 * se2[1])]},
+        "deflection_rms": float(np.std(defl[tr])), "torque_correlation": corr,
+        "stiffness_t": float(k / se[0]) if se[0] > 0 else 0.0,
+        # a transmission is seen when the deflection follows the link torque (positive
+        # stiffness, one-sided test at cfg.alpha)
+        "significant": bool(k > 0 and se[0] > 0
+                            and scipy.stats.norm.sf(k / se[0]) < sig.cfg.alpha),
+    }
+
+
+def link_fit(sig: Signals, joint: str, found: dict[str, Any] | None = None) -> Fit | None:
+    """The transmission of ``joint`` as a replayable fit, started from the measured link.
+
+    A play where :func:`fit_transmission` finds one, else a spring; ``None`` where the
+    stiffness is not positive (no transmission to replay).
+    """
+    t = found or fit_transmission(sig, joint)
+    if not t["stiffness"] > 0:
+        return None
+    rotor = max(t["rotor"], 1e-6)
+    if t["width"] > 0:
+        eff = Backlash(location=joint, width=t["width"], rotor=rotor)
+        names = ("width", "rotor")
+    else:
+        eff = JointElasticity(location=joint, stiffness=t["stiffness"],
+                              damping=max(t["damping"], 0.0), rotor=rotor)
+        names = ("stiffness", "damping", "rotor")
+    plant = cached_plant(sig.nominal.robot, (eff,), sig.dt)
+    m = plant.model
+    j = sig.nominal.robot.joint_names.index(joint)
+    link = m.joint(f"{joint}_link").id
+    lq, lv = int(m.jnt_qposadr[link]), int(m.jnt_dofadr[link])
+    q, qd, _ = _link_state(sig)
+    qpos = np.zeros((sig.qf.shape[0], m.nq))
+    qvel = np.zeros((sig.qf.shape[0], m.nv))
+    qpos[:, plant.qpos_idx], qvel[:, plant.qvel_idx] = sig.qf, sig.qdf
+    qpos[:, lq], qvel[:, lv] = q[:, j], qd[:, j]
+    params = {k: float(getattr(eff, k)) for k in names}
+    hyp = Hypothesis((eff,), label=f"{eff.name}:{joint}", hidden=(qpos, qvel))
+    fit = Fit(Candidate(eff.name, joint), params, {k: True for k in params}, len(params), None,
+              hyp, eff, mode="link_encoder")
+    fit.intervals = {k: tuple(t["intervals"][k]) for k in names if k in t["intervals"]}
+    fit.notes.append(f"{eff.name}:{joint} measured by its link-side encoder: deflection "
+                     f"{t['deflection_rms']:.3g} RMS, correlation with the link torque "
+                     f"{t['torque_correlation']:.2f}")
+    return fit

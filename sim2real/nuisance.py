@@ -1,0 +1,248 @@
+"""The nominal model is never exact: its inertial tolerance as a nuisance, and the tolerance test.
+
+A real robot's masses and inertias are known to a few percent
+(``DiagnosisConfig.inertial_tolerance``). That error alone leaves an inverse-dynamics
+residual: ``Y(q, qd, qdd) d`` with ``Y`` the inertial-parameter regressor
+(:meth:`~simgap.sim2real.dynamics.NominalModel.regressor`) and ``d`` the error, here each
+body's mass scaled (centre of mass kept) and its rotational inertia scaled, every scale
+``~ N(0, tolerance^2)``. The columns of :func:`nuisance_design` are those two directions per
+body, and per joint a shift of the instant its state enters the inverse dynamics (the
+data's sampling convention: where in a sample its velocity holds, a backward difference or
+a sensor's filter lag; known to ``cfg.timing_tolerance_samples``). The null model of every
+test is the nominal one plus them.
+
+:func:`linear_fit` fits a candidate's linear(ised) signature jointly with the nuisance
+(maximum a posteriori: the nuisance shrunk towards its prior, the candidate free) and tests
+it: under the null hypothesis (no effect, only the tolerance and whatever else the residual
+carries) the fitted parameters have covariance ``V0 = G R S0 R^T G^T + V`` (``G`` the fit's
+linear map, ``R`` the nuisance design, ``S0`` its prior, ``V`` the estimate's spread from a
+block jackknife over the training blocks, at least the white-noise one); Hotelling's
+``T^2 = theta^T V0^-1 theta`` is referred to its F distribution, with Satterthwaite's
+degrees of freedom (only the jackknife part is estimated; the prior part is known). Each joint's rows are
+weighed by that joint's own residual level, so one joint's large effect does not steer the
+shared nuisance. A payload the size of a body's mass error, or a torque offset the size of a
+gravity-load error, does not stand out; a friction, which no inertial error resembles, is
+judged against the residual's own spread.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.stats
+
+from simgap.sim2real.dynamics import lowpass
+from simgap.sim2real.signals import Signals, residual_noise_floor
+
+
+def nuisance_design(sig: Signals) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Low-passed residual signature (T-1, n, K) of each body's mass and inertia scale.
+
+    Returns:
+        ``(design, prior standard deviations (K,), labels)``.
+
+    """
+    if "nuisance" in sig.cache:
+        return sig.cache["nuisance"]
+    nm = sig.nominal
+    y = nm.regressor(sig.q, sig.qd, sig.a)
+    cols, labels = [], []
+    for i, f in enumerate(nm.robot.chain.frames):
+        if f.mass <= 0:
+            continue
+        c = np.asarray(f.com, float)
+        shift = f.mass * (c @ c * np.eye(3) - np.outer(c, c))
+        d_mass = np.r_[f.mass, f.mass * c, shift[0, 0], shift[1, 1], shift[2, 2],
+                       shift[0, 1], shift[0, 2], shift[1, 2]]
+        ic = f.inertia_matrix
+        d_inertia = np.r_[np.zeros(4), ic[0, 0], ic[1, 1], ic[2, 2], ic[0, 1], ic[0, 2], ic[1, 2]]
+        block = y[:, :, 10 * i:10 * i + 10]
+        for d, what in ((d_mass, "mass"), (d_inertia, "inertia")):
+            if np.any(d):
+                cols.append(block @ d)
+                labels.append(f"{f.name}.{what}")
+    prior = [sig.cfg.inertial_tolerance] * len(cols)
+    # the sampling convention: at which instant of a sample the recorded velocity holds
+    # (a backward difference, a filter's lag, a semi-implicit integrator) is known to a
+    # sample or so: the inverse dynamics evaluated a time shift later, per second of shift
+    eps = 1e-3
+    tau0 = nm.inverse_dynamics(sig.q, sig.qd, sig.a)
+    for j, name in enumerate(nm.robot.joint_names):
+        q, qd = sig.q.copy(), sig.qd.copy()
+        q[:, j] += eps * sig.qd[:, j]
+        qd[:, j] += eps * sig.a[:, j]
+        cols.append((nm.inverse_dynamics(q, qd, sig.a) - tau0) / eps)
+        labels.append(f"{name}.timing")
+        prior.append(sig.cfg.timing_tolerance_samples * sig.dt)
+    design = np.stack([sig.signature(col) for col in cols], axis=2)
+    prior = np.asarray(prior)
+    sig.cache["nuisance"] = (design, prior, labels)
+    return sig.cache["nuisance"]
+
+
+@dataclass
+class LinearFit:
+    """A linear fit with the nuisance: parameters, their spreads and the tolerance test."""
+
+    theta: np.ndarray
+    se: np.ndarray
+    yhat: np.ndarray
+    nuisance_hat: np.ndarray
+    chi2: float
+    dof: int
+    p: float
+    cond: float
+
+    @property
+    def intervals(self) -> list[tuple[float, float]]:
+        """95 % intervals of :attr:`theta`."""
+        return [(float(t - 1.96 * s), float(t + 1.96 * s)) for t, s in zip(self.theta, self.se,
+                                                                            strict=True)]
+
+
+def independent_share(dt: float, cutoff: float) -> float:
+    """Share of rows of a signal low-passed at ``cutoff`` Hz that count as independent."""
+    return float(min(1.0, 2.0 * cutoff * dt))
+
+
+def _blocks(sig: Signals, rows: np.ndarray) -> np.ndarray:
+    """The split block (of ``sig.block`` s) each of ``rows``' rows lies in (an id per row)."""
+    idx = np.flatnonzero(rows)
+    return idx // max(int(round(sig.block / sig.dt)), 1)
+
+
+def _solve(m: np.ndarray, rhs: np.ndarray, free: np.ndarray) -> np.ndarray:
+    out = np.zeros(m.shape[0])
+    idx = np.flatnonzero(free)
+    if idx.size:
+        out[idx] = np.linalg.lstsq(m[np.ix_(idx, idx)], rhs[idx], rcond=None)[0]
+    return out
+
+
+def linear_fit(sig: Signals, x: np.ndarray, target: np.ndarray, rows: np.ndarray,
+               nonneg: np.ndarray | None = None, cutoff: float | None = None,
+               cols: list[int] | None = None, with_nuisance: bool = True) -> LinearFit:
+    """Fit ``target ~ x theta + R d`` on ``rows`` (MAP in ``d``) and test ``theta`` (see module).
+
+    The spread of the estimate is a block jackknife over the training blocks (each left out
+    in turn): it holds whatever the residual carries besides white noise (other effects,
+    sampling artefacts, slow drifts), which a white-noise standard error would not. The
+    test is Hotelling's ``T^2`` against the null covariance (nuisance prior plus that
+    spread), referred to its F distribution with the number of blocks.
+
+    Args:
+        sig: the run.
+        x: the candidate's signature per unit parameter, low-passed as ``sig.ef``
+            (T-1, n, p).
+        target: the residual to explain (T-1, n).
+        rows: boolean row mask (the training rows).
+        nonneg: per parameter, whether it is constrained to ``>= 0``.
+        cutoff: a further low-pass (Hz) of target, signature and nuisance before the fit.
+        cols: joints whose residual enters (default all).
+        with_nuisance: fit the nuisance too (``False``: plain least squares).
+
+    """
+    n_rows, n, p = x.shape
+    cols = list(range(n)) if cols is None else list(cols)
+    nonneg = np.zeros(p, bool) if nonneg is None else np.asarray(nonneg, bool)
+    r_design, prior, _ = nuisance_design(sig)
+    k = r_design.shape[2] if with_nuisance else 0
+    full = np.concatenate([x, r_design], axis=2) if k else x
+    y = target
+    if cutoff is not None and cutoff < sig.cutoff:
+        full = lowpass(full.reshape(n_rows, -1), sig.dt, cutoff).reshape(full.shape)
+        y = lowpass(target, sig.dt, cutoff)
+    # each joint weighed by its own residual level (the target's, or the noise floor where
+    # that is lower): a large effect on one joint is noise to the others' fit, and must not
+    # drag the shared nuisance (masses act on every joint) into fitting it
+    level = np.maximum(np.mean(y[rows][:, cols] ** 2, axis=0),
+                       residual_noise_floor(sig)[cols])
+    # (a joint without residual, as in noise-free data, is weighed as the others' scale)
+    scaled = level / sig.scale[cols] ** 2
+    level = np.maximum(scaled, 1e-6 * float(np.max(scaled))) * sig.scale[cols] ** 2
+    w = 1.0 / np.sqrt(np.maximum(level, 1e-300))
+    a = full[rows][:, cols, :] * w[None, :, None]  # (m, joints, p + k)
+    bv = y[rows][:, cols] * w
+    ids = _blocks(sig, rows)
+    groups = np.unique(ids)
+    gram = np.stack([np.einsum("rjp,rjq->pq", a[ids == g], a[ids == g]) for g in groups])
+    rhs = np.stack([np.einsum("rjp,rj->p", a[ids == g], bv[ids == g]) for g in groups])
+    ata, atb = gram.sum(axis=0), rhs.sum(axis=0)
+    c = independent_share(sig.dt, cutoff or sig.cutoff)
+    free = np.ones(p + k, bool)
+    # plain least squares first: the residual variance (per row) sets the prior's weight
+    for _ in range(p + 1):
+        sol = _solve(ata, atb, free)
+        neg = np.flatnonzero(free[:p] & nonneg & (sol[:p] < 0))
+        if neg.size == 0:
+            break
+        free[neg] = False
+    af, bf = a.reshape(-1, p + k), bv.ravel()
+    dof_res = max(af.shape[0] * c - free.sum(), 1.0)
+    s2 = float(np.sum((bf - af @ sol) ** 2)) * c / dof_res  # per independent row
+    pen = np.zeros(p + k)
+    if k:
+        pen[p:] = s2 / c / prior**2
+    m = ata + np.diag(pen)
+    for _ in range(p + 1):
+        sol = _solve(m, atb, free)
+        neg = np.flatnonzero(free[:p] & nonneg & (sol[:p] < 0))
+        if neg.size == 0:
+            break
+        free[neg] = False
+    th = np.flatnonzero(free[:p])
+    se = np.zeros(p)
+    chi2, dof, pval = 0.0, int(th.size), 1.0
+    nb = len(groups)
+    if th.size:
+        # block jackknife: the fit with each training block left out (same active set)
+        jack = np.stack([_solve(m - gram[i], atb - rhs[i], free)[th] for i in range(nb)])
+        cov = (nb - 1) / nb * (jack - jack.mean(axis=0)).T @ (jack - jack.mean(axis=0))
+        idx = np.flatnonzero(free)
+        minv = np.linalg.pinv(m[np.ix_(idx, idx)])
+        pos = {j: i for i, j in enumerate(idx)}
+        ti = [pos[j] for j in th]
+        # the white-noise spread: a floor under the jackknife's (few blocks can agree by luck)
+        white = (minv @ ata[np.ix_(idx, idx)] @ minv)[np.ix_(ti, ti)] * s2 / c
+        spread = cov if nb >= 4 else white
+        scale = np.sqrt(np.maximum(np.diag(white), np.diag(spread)))
+        spread = spread + np.diag(np.maximum(np.diag(white) - np.diag(spread), 0.0))
+        se[th] = scale
+        v0 = spread
+        if k:  # G R: the fit's response to each nuisance column, times the prior
+            gr = (minv @ ata[np.ix_(idx, np.arange(p, p + k))])[ti]
+            v0 = v0 + gr @ np.diag(prior**2) @ gr.T
+        theta_f = sol[th]
+        chi2 = float(theta_f @ np.linalg.pinv(v0) @ theta_f)
+        # Hotelling's T^2: only the jackknife part of V0 is estimated (nb - 1 degrees of
+        # freedom); the prior part is known. Satterthwaite's effective degrees of freedom
+        est = spread if nb >= 4 else np.zeros_like(spread)
+        nu = (np.trace(v0) ** 2 / max(np.trace(est @ est) / max(nb - 1, 1), 1e-300)
+              if np.any(est) else np.inf)
+        if np.isfinite(nu) and nu > dof + 1:
+            f = chi2 * (nu - dof + 1) / (dof * nu)
+            pval = float(scipy.stats.f.sf(f, dof, nu - dof + 1))
+        else:
+            pval = float(scipy.stats.chi2.sf(chi2, dof))
+    sv = np.linalg.svd(af[:, :p], compute_uv=False) if p else np.zeros(1)
+    cond = float(sv[0] / sv[-1]) if sv.size and sv[-1] > 0 else float("inf")
+    yhat = x @ sol[:p]
+    nuis = r_design @ sol[p:] if k else np.zeros_like(target)
+    return LinearFit(sol[:p].copy(), se, yhat, nuis, chi2, dof, pval, cond)
+
+
+def null_fit(sig: Signals, target: np.ndarray | None = None) -> np.ndarray:
+    """The nuisance alone fitted to ``target`` (default the run's residual) on the training rows.
+
+    Returns its signature (T-1, n): what the nominal model's inertial tolerance explains.
+    """
+    key = "null" if target is None else None
+    if key and key in sig.cache:
+        return sig.cache[key]
+    r_design, _, _ = nuisance_design(sig)
+    target = sig.ef if target is None else target
+    fit = linear_fit(sig, r_design[:, :, :0], target, sig.train)
+    if key:
+        sig.cache[key] = fit.nuisance_hat
+    return fit.nuisance_hat

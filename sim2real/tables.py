@@ -1,0 +1,58 @@
+"""The benchmarks' result tables: one CSV writer and reader, atomic and resumable."""
+
+from __future__ import annotations
+
+import csv
+import io
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from simgap.sim2real.dataset import write_text_atomic
+
+
+def typed(value: str) -> Any:
+    """A CSV cell back as None, bool, int, float or str."""
+    if value == "":
+        return None
+    if value in ("True", "False"):
+        return value == "True"
+    for kind in (int, float):
+        try:
+            return kind(value)
+        except ValueError:
+            pass
+    return value
+
+
+def write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
+    """Write ``rows`` as CSV atomically (columns: every key seen, in first-seen order)."""
+    buf = io.StringIO()
+    fields = list(dict.fromkeys(k for r in rows for k in r))
+    writer = csv.DictWriter(buf, fieldnames=fields, restval="")
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text_atomic(path, buf.getvalue())
+
+
+def read_rows(path: Path, **match: Any) -> list[dict[str, Any]]:
+    """Rows of an earlier CSV whose columns equal ``match`` (none if the file is absent)."""
+    if not path.exists():
+        return []
+    with open(path, newline="") as fh:
+        rows = [{k: typed(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+    return [r for r in rows if all(r.get(k) == v for k, v in match.items())]
+
+
+def frac(rows: Iterable[dict[str, Any]], key: str, digits: int = 1) -> str:
+    """``"93.5 % of 40"``: the share of rows whose ``key`` is true, among those that have it."""
+    vals = [bool(r[key]) for r in rows if r.get(key) is not None]
+    return f"{100 * np.mean(vals):.{digits}f} % of {len(vals)}" if vals else "n/a"
+
+
+def share(rows: Iterable[dict[str, Any]], key: str) -> float | None:
+    """The share of rows whose ``key`` is true, among those that have it (None if none)."""
+    vals = [bool(r[key]) for r in rows if r.get(key) is not None]
+    return float(np.mean(vals)) if vals else None

@@ -1,0 +1,119 @@
+"""The nominal model's inertial tolerance: the regressor, the nuisance and the tolerance test."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import simgap
+from simgap.models.rnea import build_recursive, build_regressor, inertial_parameters
+from simgap.sim2real import fit
+from simgap.sim2real.candidates import Candidate
+from simgap.sim2real.dynamics import NominalModel
+from simgap.sim2real.nuisance import linear_fit, nuisance_design, null_fit
+from simgap.sim2real.recorder import record
+from simgap.sim2real.signals import prepare
+
+NOISE = {"noise_q": 1e-4, "noise_qd": 1e-3}
+
+
+@pytest.mark.parametrize(("name", "params"), [("arm6", {}), ("crane", {"pcd": 0}),
+                                              ("kr300", {})])
+def test_regressor_times_the_inertial_parameters_is_the_rigid_body_dynamics(name, params):
+    """``Y(q, qd, qdd) pi`` equals the recursive inverse dynamics less armature and passive forces."""
+    robot = simgap.load_robot(name, **params)
+    y, frames = build_regressor(robot.chain)
+    pi = np.concatenate([inertial_parameters(f) for f in robot.chain.frames])
+    rec = build_recursive(robot.chain)
+    joints = robot.chain.joints
+    arm = np.array([j.armature for j in joints])
+    k = np.array([j.stiffness for j in joints])
+    d = np.array([j.damping for j in joints])
+    ref = np.array([j.springref for j in joints])
+    lo, hi = robot.chain.limits()
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        q, qd, qdd = rng.uniform(lo, hi), rng.normal(size=len(joints)), rng.normal(size=len(joints))
+        tau = (np.asarray(rec.inverse_dynamics(q, qd, qdd)).ravel() - arm * qdd
+               - k * (q - ref) - d * qd)
+        np.testing.assert_allclose(np.asarray(y(q, qd, qdd)) @ pi, tau, rtol=1e-10,
+                                   atol=1e-9 * np.abs(tau).max())
+    assert len(frames) == len(robot.chain.frames)
+
+
+@pytest.fixture(scope="module")
+def arm6():
+    return simgap.load_robot("arm6")
+
+
+def _heavier(robot, body: str, factor: float):
+    """``robot`` with ``body``'s mass scaled (a nominal-model error of that size)."""
+    p = robot.params
+    key = {"link4": "m4", "link5": "m5", "link6": "m6"}[body]
+    return simgap.load_robot("arm6", **{key: getattr(p, key) * factor})
+
+
+def test_a_payload_inside_the_mass_tolerance_does_not_stand_out(arm6):
+    """A plant 3 % heavier on link4 (within the tolerance) fits a small payload the test rejects;
+    one 20 % heavier stands out, and the fitted mass is that 20 %."""
+    sig_small = prepare(record(_heavier(arm6, "link4", 1.03), (), seconds=8.0, seed=3,
+                               **NOISE), NominalModel(arm6))
+    small = fit.fit_payload(sig_small, sig_small.ef, Candidate("payload", "link4"))
+    assert small.test["p"] > 1e-3
+    sig_big = prepare(record(_heavier(arm6, "link4", 1.2), (), seconds=8.0, seed=3, **NOISE),
+                      NominalModel(arm6))
+    big = fit.fit_payload(sig_big, sig_big.ef, Candidate("payload", "link4"))
+    assert big.test["p"] < 1e-6
+    assert big.parameters["mass"] == pytest.approx(0.2 * arm6.params.m4, rel=0.1)
+    lo, hi = big.intervals["mass"]
+    assert lo < big.parameters["mass"] < hi
+
+
+def test_friction_is_judged_against_the_noise_alone(arm6):
+    """A friction no inertial error resembles is significant; on a clean run it is not."""
+    sig = prepare(record(arm6, ("joint_friction:q2:coulomb=20,viscous=10",), seconds=8.0,
+                         seed=3, **NOISE), NominalModel(arm6))
+    f = fit.fit_friction(sig, sig.ef, "q2")
+    assert f.test["p"] < 1e-5
+    assert f.parameters["coulomb"] == pytest.approx(20, rel=0.1)
+    clean = prepare(record(arm6, (), seconds=8.0, seed=3, **NOISE), NominalModel(arm6))
+    assert fit.fit_friction(clean, clean.ef, "q2").test["p"] > 1e-3
+
+
+def test_nuisance_columns_are_mass_and_inertia_scales_of_each_massed_body(arm6):
+    """Two columns per body with mass and one timing column per joint; the null fit explains a
+    mass error."""
+    heavy = simgap.load_robot("arm6", m2=arm6.params.m2 * 1.03, m3=arm6.params.m3 * 0.97)
+    sig = prepare(record(heavy, (), seconds=8.0, seed=4, **NOISE), NominalModel(arm6))
+    design, prior, labels = nuisance_design(sig)
+    massed = [f.name for f in arm6.chain.frames if f.mass > 0]
+    assert labels == ([f"{b}.{w}" for b in massed for w in ("mass", "inertia")]
+                      + [f"{j}.timing" for j in arm6.joint_names])
+    assert design.shape == (sig.ef.shape[0], sig.n, len(labels))
+    assert np.all(prior[:2 * len(massed)] == sig.cfg.inertial_tolerance)
+    assert np.all(prior[2 * len(massed):] == sig.cfg.timing_tolerance_samples * sig.dt)
+    clean = prepare(record(arm6, (), seconds=8.0, seed=4, **NOISE), NominalModel(arm6))
+    w, tr = 1.0 / sig.scale, sig.train
+
+    def energy(x):
+        return np.sum((x[tr] * w) ** 2)
+
+    # the mass error stands above the noise; what the null model leaves is the noise
+    assert energy(sig.ef) > 1.1 * energy(clean.ef)
+    assert energy(sig.ef - null_fit(sig)) < 1.02 * energy(clean.ef)
+
+
+def test_linear_fit_without_nuisance_is_plain_least_squares(arm6):
+    """``with_nuisance=False`` returns the ordinary least-squares estimate."""
+    sig = prepare(record(arm6, ("torque_offset:q2:offset=30",), seconds=6.0, seed=2, **NOISE),
+                  NominalModel(arm6))
+    x = np.zeros((*sig.ef.shape, 1))
+    x[:, 1, 0] = -1.0
+    lin = linear_fit(sig, x, sig.ef, sig.train, with_nuisance=False)
+    want = -np.mean(sig.ef[sig.train, 1])
+    assert lin.theta[0] == pytest.approx(want, rel=1e-9)
+    assert lin.theta[0] == pytest.approx(30.0, rel=0.05)
+    cfg = dataclasses.replace(sig.cfg, inertial_tolerance=0.5)
+    assert cfg.inertial_tolerance == 0.5
