@@ -44,7 +44,7 @@ def run_bench(out: Path, reps: int = 3, seconds: float = 20.0) -> str:
     robot = load_robot("arm6")
     rows = []
     with threadpool_limits(1, "blas"), quiet_mujoco(), tqdm(
-            total=2 * reps * len(SPRINGS), desc="sim2real-bench") as bar:
+            total=2 * reps * len(SPRINGS), desc="sim2real bench") as bar:
         for joint, k, b, rotor in SPRINGS:
             truth = JointElasticity(location=joint, stiffness=k, damping=b, rotor=rotor)
             ds = record(robot, [truth], seconds=seconds, seed=7, noise_q=1e-4, noise_qd=1e-3)

@@ -228,7 +228,7 @@ def summarise(rows: list[dict[str, Any]]) -> str:
     seen_at_all = [r for r in eff if r.get("observable") is not False]
     pairs_seen = [r for r in pairs if r.get("detectable") is not False]
     pairs_at_all = [r for r in pairs if r.get("observable") is not False]
-    return f"""## sim2real-check: {len(rows)} cases
+    return f"""## sim2real check: {len(rows)} cases
 
 {head}
 {body}
@@ -303,7 +303,7 @@ def run_check(cases: int, seed: int, out: Path, seconds: float = 20.0, workers: 
     with ProcessPoolExecutor(workers) if workers > 1 else nullcontext() as pool:
         results = (pool.map(run_case, todo, [seed] * len(todo), [seconds] * len(todo))
                    if pool is not None else (run_case(k, seed, seconds) for k in todo))
-        for row in tqdm(results, total=len(todo), desc="sim2real-check", leave=False):
+        for row in tqdm(results, total=len(todo), desc="sim2real check", leave=False):
             rows.append(row)
             rows.sort(key=lambda r: r["case"])
             summary = _write(rows, out, cases, seed, seconds)

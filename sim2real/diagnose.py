@@ -170,9 +170,9 @@ def prepare_run(ds: Dataset, robot: Robot | None = None,
 
 
 def disturbance_reference(run: Run, base: Fit | None = None) -> np.ndarray:
-    """Validation replay errors of ``base`` (or the nominal model) given the same access to
-    the past as an observer-started model.
+    """Validation replay errors of ``base`` (or the nominal model), seeing the past.
 
+    The reference has the same access to the past as an observer-started model.
     A model whose hidden state (a transmission's link side, a boom's deflection) starts each
     window from an observer has seen the run up to the window: that state can carry any
     slow disturbance, whatever the model's physics. The fair reference is the model it is
@@ -242,8 +242,10 @@ def _after(sig: Signals, target: np.ndarray, yhat: np.ndarray) -> np.ndarray:
 def _screened(sig: Signals, f: Fit, target: np.ndarray,
               base_bias: np.ndarray | None = None, shift: np.ndarray | None = None,
               ) -> Screened:
-    """Validation tests of ``f`` fitted to ``target``: with the nuisance fitted alongside it,
-    ``target`` without and with ``f``'s signature."""
+    """Validation tests of ``f`` fitted to ``target``, the nuisance fitted alongside it.
+
+    Tests ``target`` without and with ``f``'s signature.
+    """
     nuisance = f.nuisance if f.nuisance is not None else null_fit(sig, target - f.yhat)
     before = target - nuisance
     after = before - f.yhat

@@ -38,7 +38,7 @@ from simgap.sim2real.dataset import write_text_atomic
 from simgap.sim2real.diagnose import diagnose, nominal_robot
 from simgap.sim2real.recorder import record
 
-#: Encoder noise of the recorded runs (rad or m, rad/s or m/s), as ``sim2real-check``.
+#: Encoder noise of the recorded runs (rad or m, rad/s or m/s), as ``simgap sim2real check``.
 NOISE_Q, NOISE_QD = 1e-4, 1e-3
 #: The effects of the default table (CONTRACTS section 5 SPEC strings).
 DEFAULT_SPECS = (

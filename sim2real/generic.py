@@ -76,8 +76,10 @@ def _folds(sig: Signals, k: int = 3) -> np.ndarray:
 
 def _ridge(x: np.ndarray, y: np.ndarray, folds: np.ndarray, strengths: tuple[float, ...],
            ) -> np.ndarray:
-    """Ridge coefficients, the strength (a share of the design's mean square) chosen by
-    cross-validation over the training blocks' folds."""
+    """Ridge coefficients, the strength chosen by cross-validation over training folds.
+
+    The strength is a share of the design's mean square.
+    """
     gram, rhs = x.T @ x, x.T @ y
     parts = [(x[folds == k], y[folds == k]) for k in np.unique(folds)]
     part_gram = [(xk.T @ xk, xk.T @ yk) for xk, yk in parts]

@@ -18,11 +18,11 @@ carries) the fitted parameters have covariance ``V0 = G R S0 R^T G^T + V`` (``G`
 linear map, ``R`` the nuisance design, ``S0`` its prior, ``V`` the estimate's spread from a
 block jackknife over the training blocks, at least the white-noise one); Hotelling's
 ``T^2 = theta^T V0^-1 theta`` is referred to its F distribution, with Satterthwaite's
-degrees of freedom (only the jackknife part is estimated; the prior part is known). Each joint's rows are
-weighed by that joint's own residual level, so one joint's large effect does not steer the
-shared nuisance. A payload the size of a body's mass error, or a torque offset the size of a
-gravity-load error, does not stand out; a friction, which no inertial error resembles, is
-judged against the residual's own spread.
+degrees of freedom (only the jackknife part is estimated; the prior part is known). Each
+joint's rows are weighed by that joint's own residual level, so one joint's large effect
+does not steer the shared nuisance. A payload the size of a body's mass error, or a
+torque offset the size of a gravity-load error, does not stand out; a friction, which no
+inertial error resembles, is judged against the residual's own spread.
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ A plant without effect runtimes (every hypothesis the diagnosis fits: its effect
 model; delays and offsets act on the inputs and readings here) replays all windows in one
 ``mujoco.rollout`` call, MuJoCo's C loop on one thread; the per-step Python loop is kept for
 plants whose effects act every step, and as the reference (the two agree to 1e-12,
-``tests/test_sim2real_rollout.py``; ``simgap sim2real-bench`` times both).
+``tests/test_sim2real_rollout.py``; ``simgap sim2real bench`` times both).
 """
 
 from __future__ import annotations

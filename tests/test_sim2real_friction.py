@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 import simgap
-from simgap.sim2real.dynamics import NominalModel
 from simgap.sim2real.candidates import Fit
+from simgap.sim2real.dynamics import NominalModel
 from simgap.sim2real.fit import fit_friction
 from simgap.sim2real.recorder import record
 from simgap.sim2real.signals import prepare

@@ -6,10 +6,10 @@ from independent_cases import make_case
 
 import simgap
 from simgap.models.effects import ActuatorDelay, LinkElasticity, SensorBias
+from simgap.sim2real.config import DiagnosisConfig
 from simgap.sim2real.diagnose import nominal_robot
 from simgap.sim2real.dynamics import NominalModel
 from simgap.sim2real.independent import Case, generate
-from simgap.sim2real.config import DiagnosisConfig
 from simgap.sim2real.recorder import record
 from simgap.sim2real.signals import prepare, split, velocity_lag
 from simgap.sim2real.truth_replay import truth_shrink
