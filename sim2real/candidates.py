@@ -57,6 +57,10 @@ class Fit:
         from_ee: the fit was made on the measured end-effector position (a sensor bias).
         nuisance: the inertial-tolerance signature fitted jointly with it (T-1, n), or
             ``None`` (then refitted on what it leaves when needed).
+        past_free: a motor-side fit started in a mode that sees the run's past (an
+            observer): the same parameters with each window's link side started from its
+            loaded equilibrium instead (``preroll``), which is compared with the plain
+            nominal replay rather than with a disturbance observer.
 
     """
 
@@ -74,6 +78,7 @@ class Fit:
     test: dict[str, Any] = field(default_factory=dict)
     from_ee: bool = False
     nuisance: np.ndarray | None = None
+    past_free: Hypothesis | None = None
 
     @property
     def key(self) -> str:

@@ -66,14 +66,21 @@ class DiagnosisConfig:
     #: ... and the instant within a sample at which the recorded velocity holds (a backward
     #: difference lags half a sample, a velocity filter more) to this many samples (1 s.d.).
     timing_tolerance_samples: float = 1.0
-    #: Relevance: a candidate must shrink the validation replay gap by this share, or
-    #: remove ``min_residual_drop`` of the validation residual's energy above the noise
-    #: floor on its joints (or, for an encoder offset, of the kinematic residual's).
+    #: ... and the instant within a sample at which a recorded command acts (a zero-order
+    #: hold holds it over the whole sample; loggers stamp it at either end) to this many
+    #: samples (1 s.d.): a dead time must stand out against it as well.
+    command_timing_samples: float = 0.5
+    #: Relevance: a candidate is supported when it shrinks the validation replay gap
+    #: significantly, or removes ``min_residual_drop`` of the validation residual's energy
+    #: above the noise floor on its joints (or, for an encoder offset, of the kinematic
+    #: residual's); whatever channel supports it, a named (first) effect must shrink the
+    #: replay gap by ``min_shrink``: the diagnosis names what closes the gap, and a residual
+    #: reduction that moves the prediction less is a closed-loop or sampling artefact more
+    #: often than an effect (``results/sim2real/README.md`` has the development runs' count).
     min_shrink: float = 0.1
     min_residual_drop: float = 0.3
-    #: ... and whatever channel supports it, every named effect must shrink the validation
-    #: replay gap by at least this share (a residual reduction that moves no prediction is
-    #: a sampling artefact more often than an effect).
+    #: ... and a second effect must shrink what the first leaves by at least this share
+    #: (beside ``min_pair_gain`` on its replay channel).
     min_replay_gain: float = 0.02
     #: Score = validation gap ratio x (1 + penalty x fitted parameters): a tie-break that
     #: asks each extra parameter to buy 2 % of the gap.
@@ -141,6 +148,9 @@ class DiagnosisConfig:
     #: model's there; at most ``motor_joints`` of them, loudest first.
     motor_excess: float = 5.0
     motor_replay_left: float = 0.1
+    #: Fit a gear play beside the spring at every motor-side joint, not only where the
+    #: encoder rattles: a loaded play rarely rattles (one more simulation fit per joint).
+    play_everywhere: bool = True
     motor_joints: int = 1
 
     # --- motor-side fits (backlash, joint elasticity; simgap.sim2real.motor_side) --------

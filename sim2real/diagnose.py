@@ -34,7 +34,7 @@ Every tunable number is a :class:`~simgap.sim2real.config.DiagnosisConfig` field
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
@@ -169,23 +169,26 @@ def prepare_run(ds: Dataset, robot: Robot | None = None,
                rattling(sig), free)
 
 
-def disturbance_reference(run: Run, base: Fit | None = None) -> np.ndarray:
+def disturbance_reference(run: Run, base: Fit | None = None,
+                          lookback: int | None = None) -> np.ndarray:
     """Validation replay errors of ``base`` (or the nominal model), seeing the past.
 
-    The reference has the same access to the past as an observer-started model.
-    A model whose hidden state (a transmission's link side, a boom's deflection) starts each
-    window from an observer has seen the run up to the window: that state can carry any
-    slow disturbance, whatever the model's physics. The fair reference is the model it is
-    compared with, driven over each window by the constant force that the residual it leaves
-    had over the window before (a disturbance observer's estimate).
+    The reference has the same access to the past as a model whose hidden state (a
+    transmission's link side, a boom's deflection) starts each window from the run before
+    it: that state can carry any slow disturbance, whatever the model's physics. The fair
+    reference is the model it is compared with, driven over each window by the constant
+    force that the residual it leaves had over the ``lookback`` samples before (a
+    disturbance observer's estimate; default one window, as an observer has seen; a
+    pre-rolled start has seen ``cfg.preroll_s``).
     """
-    key = ("reference", id(base))
+    sig, h = run.sig, run.horizon
+    back = h if lookback is None else max(int(lookback), 1)
+    key = ("reference", id(base), back)
     if key not in run.replays:
-        sig, h = run.sig, run.horizon
         left = sig.ef - (0.0 if base is None or base.yhat is None else base.yhat)
         add = np.zeros_like(sig.dataset.u)
         for s in run.val:
-            add[s:s + h] = -np.mean(left[max(s - h, 0):s], axis=0)
+            add[s:s + h] = -np.mean(left[max(s - back, 0):s], axis=0)
         hyp = Hypothesis(u_add=add) if base is None else base.hypothesis.combine(
             Hypothesis(u_add=add))
         run.replays[key] = metric_errors(sig, hyp, run.val, h)
@@ -215,9 +218,9 @@ def locate(run: Run) -> dict[str, Any]:
 class Screened:
     """A residual-domain fit, its training evidence and its validation tests.
 
-    ``train_drop``: the share of the training residual's energy above the noise floor it
-    removes (what the shortlist is chosen on); ``residual``, ``kinematic``: the validation
-    tests against what it is compared with.
+    ``train_drop``: the share of the training residual's energy above the noise floor, on
+    every joint, that it removes (what the shortlist is chosen on); ``residual``,
+    ``kinematic``: the validation tests against what it is compared with.
     """
 
     fit: Fit
@@ -251,7 +254,8 @@ def _screened(sig: Signals, f: Fit, target: np.ndarray,
     after = before - f.yhat
     cols = own_columns(sig, f.candidate)
     res = residual_test(sig, before, after, cols, sig.val)
-    train = residual_test(sig, before, after, cols, sig.train).drop
+    # on every joint, so that one joint's candidate and a body's rank on one scale
+    train = residual_test(sig, before, after, list(range(sig.n)), sig.train).drop
     kin = None
     if f.candidate.effect == "sensor_bias" and sig.has_ee and f.hypothesis.bias is not None:
         both = f.hypothesis.bias + (0.0 if base_bias is None else base_bias)
@@ -338,10 +342,11 @@ def motor_joints(run: Run, left: np.ndarray, replayed: np.ndarray,
 
 
 def _transmissions(run: Run, joints: list[str], base: Hypothesis | None = None) -> list[Fit]:
-    """Spring (and, where the encoder moves freely, play) fits at ``joints`` on top of ``base``.
+    """Spring and play fits at ``joints`` on top of ``base``.
 
-    A joint with a link-side encoder gets its transmission measured instead
-    (:mod:`.link_side`).
+    A play is fitted where the encoder moves freely (the joint rattles) or where
+    ``cfg.play_everywhere`` says so. A joint with a link-side encoder gets its transmission
+    measured instead (:mod:`.link_side`).
     """
     sig = run.sig
     linked = set(link_side.link_joints(sig))
@@ -353,7 +358,7 @@ def _transmissions(run: Run, joints: list[str], base: Hypothesis | None = None) 
                 out.append(f)
             continue
         out.append(registry.fit_candidate(sig, Candidate("joint_elasticity", j), None, base))
-        if j in run.free or j == run.rattler:
+        if run.cfg.play_everywhere or j in run.free or j == run.rattler:
             out.append(registry.fit_candidate(sig, Candidate("backlash", j), None, base))
     return out
 
@@ -405,11 +410,13 @@ class Scored:
         return self.fit.key
 
 
-def _support(run: Run, s: Scored, levels: tuple[float, float], min_gain: float) -> Scored:
+def _support(run: Run, s: Scored, levels: tuple[float, float], min_gain: float,
+             floor: float | None = None) -> Scored:
     """Set ``s.supported`` and ``s.channels`` (which held-out tests it passes).
 
     ``levels``: the level of the replay tests (``alpha`` over the candidates replayed) and
-    of the screening's tests (over the candidates screened).
+    of the screening's tests (over the candidates screened). ``floor``: the replay gain it
+    needs whatever channel supports it (default ``cfg.min_replay_gain``).
     """
     cfg = run.cfg
     replay_level, screen_level = levels
@@ -424,23 +431,42 @@ def _support(run: Run, s: Scored, levels: tuple[float, float], min_gain: float) 
         ch.append("kinematic")
     s.channels = ch
     s.supported = (bool(ch) and s.tolerance_p < screen_level
-                   and s.replay.gain >= cfg.min_replay_gain)
+                   and s.replay.gain >= (cfg.min_replay_gain if floor is None else floor))
     return s
 
 
 def _score_one(run: Run, f: Fit, ref: np.ndarray, screened: Screened | None,
                levels: tuple[float, float], min_gain: float, hyp: Hypothesis | None = None,
-               n_params: int | None = None, base: Fit | None = None) -> Scored:
+               n_params: int | None = None, base: Fit | None = None,
+               observed_only: bool = False, floor: float | None = None) -> Scored:
     """Replay ``f`` (or ``hyp``) on the validation windows and test it against ``ref``.
 
-    An observer-started model is tested against the disturbance-observer reference of
-    ``base`` (:func:`disturbance_reference`) instead.
+    A model whose hidden state starts each window from an observer has seen the run's past:
+    it is tested against the disturbance-observer reference of ``base``
+    (:func:`disturbance_reference`) instead. Its past-free variant (``f.past_free``, each
+    window's link started from its loaded equilibrium after a short pre-roll) is tested
+    against ``ref`` or the observer reference with the pre-roll's look-back, whichever
+    replays better; the better-scored of the two is kept.
     """
     sig = run.sig
     err = (validation_errors(run, f) if hyp is None
            else metric_errors(sig, hyp, run.val, run.horizon))
+    if hyp is None and f.past_free is not None and not observed_only:
+        alt = replace(f, hypothesis=f.past_free, mode="preroll", past_free=None)
+        one = _score_one(run, alt, ref, screened, levels, min_gain, n_params=n_params,
+                         floor=floor)
+        two = _score_one(run, f, ref, screened, levels, min_gain, n_params=n_params, base=base,
+                         observed_only=True, floor=floor)
+        kept = min((one, two), key=lambda s: (not s.supported, s.score))
+        if kept is two:  # ``alt`` is dropped: its id may be reused, so is its cached replay
+            run.replays.pop(id(alt), None)
+        return kept
     if f.hypothesis.hidden is not None and f.mode != "link_encoder":  # (a measured link
-        ref = disturbance_reference(run, base)                          # is no estimate)
+        if f.mode == "preroll":                                          # is no estimate)
+            short = disturbance_reference(run, base, round(run.cfg.preroll_s / sig.dt))
+            ref = short if gap(short) < gap(ref) else ref
+        else:
+            ref = disturbance_reference(run, base)
     rt = replay_test(sig, err, ref, run.val, sig.val)
     ratio = rt.gap / max(gap(run.null_val), 1e-300)
     k = f.n_params if n_params is None else n_params
@@ -448,15 +474,16 @@ def _score_one(run: Run, f: Fit, ref: np.ndarray, screened: Screened | None,
                screened.residual if screened else None,
                screened.kinematic if screened else None,
                screened.tolerance_p if screened else 0.0, errors=err)
-    return _support(run, s, levels, min_gain)
+    return _support(run, s, levels, min_gain, floor)
 
 
 def score_candidates(run: Run, fits: list[Fit], screened: list[Screened]) -> list[Scored]:
     """Stage 5: every fit replayed on the validation windows and decided by its tests."""
     levels = (_level(run, len(fits) + 1), _level(run, len(screened)))
     by_fit = {id(s.fit): s for s in screened}
-    out = [_score_one(run, f, run.null_val, by_fit.get(id(f)), levels, run.cfg.min_shrink)
-           for f in fits]
+    cfg = run.cfg
+    out = [_score_one(run, f, run.null_val, by_fit.get(id(f)), levels, cfg.min_shrink,
+                      floor=cfg.min_shrink) for f in fits]
     return sorted(out, key=lambda s: (not s.supported, s.score))
 
 

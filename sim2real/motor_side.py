@@ -537,13 +537,16 @@ def _finish(problem: _Problem, cand: Candidate, names: Sequence[str], x: np.ndar
     # 95 % intervals in log space: about +-1.96 se relative
     ident = {k: bool(np.isfinite(e) and 1.96 * e <= cfg.max_rel_halfwidth)
              for k, e in zip(names, se, strict=True)}
-    hyp = problem.hypothesis(x, mode, _all_starts(problem.sig, problem.horizon))
+    starts = _all_starts(problem.sig, problem.horizon)
+    hyp = problem.hypothesis(x, mode, starts)
+    past_free = problem.hypothesis(x, "preroll", starts) if mode != "preroll" else None
     profile = _width_profile(problem, x, mode) if cand.effect == "backlash" else None
     # the effect's own values: its build may hold one at a bound (a spring's rotor)
     values = {k: float(getattr(hyp.effects[-1], k)) for k in names}
     pinned = problem.pinned(hyp.effects[-1])
     ident.update({k: False for k in pinned})
-    fit = Fit(cand, values, ident, len(names), None, hyp, hyp.effects[-1], mode=mode)
+    fit = Fit(cand, values, ident, len(names), None, hyp, hyp.effects[-1], mode=mode,
+              past_free=past_free)
     fit.intervals = {k: (values[k] * float(np.exp(-1.96 * e)), values[k] * float(np.exp(1.96 * e)))
                      if np.isfinite(e) and e < 10.0 else (0.0, float("inf"))
                      for k, e in zip(names, se, strict=True)}

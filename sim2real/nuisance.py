@@ -172,12 +172,9 @@ def linear_fit(sig: Signals, x: np.ndarray, target: np.ndarray, rows: np.ndarray
     c = independent_share(sig.dt, cutoff or sig.cutoff)
     free = np.ones(p + k, bool)
     # plain least squares first: the residual variance (per row) sets the prior's weight
-    for _ in range(p + 1):
-        sol = _solve(ata, atb, free)
-        neg = np.flatnonzero(free[:p] & nonneg & (sol[:p] < 0))
-        if neg.size == 0:
-            break
-        free[neg] = False
+    # (unbounded: without the prior, a parameter collinear with the nuisance, such as a
+    # payload on a body whose own mass is a nuisance column, can come out on either side)
+    sol = _solve(ata, atb, free)
     af, bf = a.reshape(-1, p + k), bv.ravel()
     dof_res = max(af.shape[0] * c - free.sum(), 1.0)
     s2 = float(np.sum((bf - af @ sol) ** 2)) * c / dof_res  # per independent row

@@ -10,7 +10,14 @@ from independent_cases import make_case
 from simgap.sim2real.dataset import load, save
 from simgap.sim2real.independent import Injected, draw_case, generate, nominal
 from simgap.sim2real.independent.benchmark import run_independent, score, summarise
-from simgap.sim2real.independent.cases import CATEGORIES, OUT_OF_VOCABULARY, PHYSICS_RATE
+from simgap.sim2real.independent.cases import (
+    CATEGORIES,
+    NOMINAL_ERROR,
+    OUT_OF_VOCABULARY,
+    PAYLOAD_SHARE,
+    PHYSICS_RATE,
+    host_mass,
+)
 from simgap.sim2real.independent.plant import Machine, steady_wind_force
 from simgap.sim2real.independent.yardstick import detectability, nominal_gap
 
@@ -201,6 +208,13 @@ def test_draw_case_is_deterministic_and_covers_the_benchmark():
     assert all(c.mass_error and max(abs(v) for v in c.mass_error.values()) <= 0.04
                for c in cases)
     assert any(c.link_encoders for c in cases)
+    # a payload weighs more than the nominal mass error could hide, on its host body
+    loads = [(c.robot, e) for c in cases for e in c.effects if e.effect == "payload"]
+    assert loads
+    for robot, e in loads:
+        share = e.params["mass"] / host_mass(nominal(robot), e.location)
+        assert PAYLOAD_SHARE[0] <= share <= PAYLOAD_SHARE[1]
+        assert share > 3 * NOMINAL_ERROR * 0.99
     pair = next(c for c in cases if c.category == "pair")
     assert len(pair.effects) == 2 and pair.without(0).effects == pair.effects[1:]
 

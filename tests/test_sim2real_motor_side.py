@@ -44,6 +44,11 @@ def test_backlash_width_is_recovered_and_the_gap_shrinks(arm6, joint, width):
     lo, hi = fit.intervals["width"]
     assert lo < fit.parameters["width"] < hi and hi / lo < 2.0
     assert _shrink(sig, fit) > 0.3
+    # a fit started from an observer carries its past-free (loaded-equilibrium) variant
+    assert (fit.past_free is None) == (fit.mode == "preroll")
+    if fit.past_free is not None:
+        assert fit.past_free.effects[-1].width == fit.effect.width
+        assert not np.array_equal(fit.past_free.hidden[0], fit.hypothesis.hidden[0])
     # the estimated link side matters: the true model started with the play centred is worse
     horizon = sig.horizon
     starts = window_starts(sig, sig.test, horizon)

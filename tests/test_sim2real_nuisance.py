@@ -117,3 +117,35 @@ def test_linear_fit_without_nuisance_is_plain_least_squares(arm6):
     assert lin.theta[0] == pytest.approx(30.0, rel=0.05)
     cfg = dataclasses.replace(sig.cfg, inertial_tolerance=0.5)
     assert cfg.inertial_tolerance == 0.5
+
+
+def test_a_bound_is_applied_after_the_prior_not_before():
+    """A payload on a body whose own mass is a nuisance column (arm6's centres of mass sit at
+    the body origins, so the two columns are the same), in an MPC-controlled run: the mass
+    is bounded at zero, and the bounded fit equals the unbounded one where that is positive
+    (the prior decides the split with the nuisance, not a solve without it, which put this
+    payload below zero and so at zero)."""
+    from independent_cases import make_case
+
+    from simgap.sim2real.independent import Injected, generate, nominal
+
+    errors = {"link1": -0.003, "link2": 0.039, "link3": -0.011, "link4": 0.006,
+              "link5": -0.034, "link6": 0.035}
+    case = make_case(Injected("payload", "link5", {"mass": 4.2},
+                              {"com": [-0.0045, -0.0195, -0.0092],
+                               "inertia": [0.0082, 0.0083, 0.0084, 0.0, 0.0, -0.00016]}),
+                     seconds=8.0, controller="mpc", reference="chirp", bandwidth=1.6,
+                     qd_source="diff", noise_q=2.8e-5, mass_error=errors,
+                     inertia_error=dict.fromkeys(errors, 0.0))
+    sig = prepare(generate(case), NominalModel(nominal("arm6")))
+    i = sig.nominal.frames.index("link5")
+    y = sig.nominal.regressor(sig.q, sig.qd, sig.a)[:, :, 10 * i:10 * i + 4]
+    x = np.stack([sig.signature(y[:, :, k]) for k in range(4)], axis=2)
+    free = linear_fit(sig, x, sig.ef, sig.train)
+    bounded = linear_fit(sig, x, sig.ef, sig.train, nonneg=np.array([True, False, False, False]))
+    assert free.theta[0] > 0
+    np.testing.assert_allclose(bounded.theta, free.theta, rtol=1e-9)
+    # the payload and link5's own -3.4 % (0.7 kg) error sit at one point: 3.5 kg to see
+    assert bounded.theta[0] == pytest.approx(3.5, rel=0.15)
+    assert fit.fit_payload(sig, sig.ef, Candidate("payload", "link5")).parameters["mass"] \
+        == pytest.approx(3.5, rel=0.15)

@@ -185,12 +185,14 @@ def _targets(rows: list[dict[str, Any]]) -> list[tuple[str, str, str, bool | Non
     single = [r for r in rows if r["category"] == "single"]
     seen = [r for r in single if r.get("detectable")]
     clean = [r for r in rows if r["category"] == "clean"]
-    pairs = [r for r in rows if r["category"] == "pair"]
+    pairs_seen = [r for r in rows if r["category"] == "pair" and r.get("detectable")]
     oov = [r for r in rows if r["category"] == "oov"]
     oov_seen = [r for r in oov if r.get("detectable")]
     named = [r for r in single if r.get("effect_ok")]
     shr = [float(r["shrink"]) for r in named if r.get("shrink") is not None]
     per = [float(r["cpu_s"]) * 10_000 / (float(r["seconds"]) * float(r["rate"])) for r in rows]
+    at500 = [float(r["cpu_s"]) * 20.0 / float(r["seconds"]) for r in rows
+             if float(r["rate"]) == 500.0]
 
     def met(x: float | None, lo: float, upper: bool = False) -> bool | None:
         return None if x is None else (x <= lo if upper else x >= lo)
@@ -203,8 +205,8 @@ def _targets(rows: list[dict[str, Any]]) -> list[tuple[str, str, str, bool | Non
          met(share(seen, "location_ok"), 0.9)),
         ("`none` on clean runs", frac(clean, "none_ok"), ">= 95 %",
          met(share(clean, "none_ok"), 0.95)),
-        ("both effects of a pair", frac(pairs, "both_ok"), ">= 75 %",
-         met(share(pairs, "both_ok"), 0.75)),
+        ("both effects of a pair, each detectable", frac(pairs_seen, "both_ok"), ">= 75 %",
+         met(share(pairs_seen, "both_ok"), 0.75)),
         ("out of vocabulary, detectable: `unexplained`", frac(oov_seen, "unexplained_ok"),
          ">= 80 %", met(share(oov_seen, "unexplained_ok"), 0.8)),
         ("out of vocabulary: a wrong in-vocabulary name", frac(oov, "wrong_name"), "<= 10 %",
@@ -213,9 +215,11 @@ def _targets(rows: list[dict[str, Any]]) -> list[tuple[str, str, str, bool | Non
          met(share(named, "param_ok"), 0.85)),
         ("median held-out shrink, named", f"{np.median(shr):.1%}" if shr else "n/a", ">= 80 %",
          met(float(np.median(shr)) if shr else None, 0.8)),
-        ("CPU per 20 s at 500 Hz (scaled to 10 000 samples), max",
-         f"{max(per):.1f} s (median {np.median(per):.1f} s)" if per else "n/a", "<= 60 s",
-         met(max(per) if per else None, 60.0, upper=True)),
+        ("CPU per 20 s run at 500 Hz, max (the 500 Hz runs)",
+         f"{max(at500):.1f} s (median {np.median(at500):.1f} s, n={len(at500)})"
+         if at500 else "n/a", "<= 60 s", met(max(at500) if at500 else None, 60.0, upper=True)),
+        ("CPU, every run scaled to 10 000 samples, max",
+         f"{max(per):.1f} s (median {np.median(per):.1f} s)" if per else "n/a", "-", None),
     ]
 
 
@@ -248,6 +252,7 @@ def summarise(rows: list[dict[str, Any]]) -> str:
     named = Counter(r["true_effect"] for r in rows if r["category"] == "single"
                     and r.get("effect_ok"))
     classes = ", ".join(f"{k} {named[k]}/{v}" for k, v in sorted(per_class.items()))
+    pairs = [r for r in rows if r["category"] == "pair"]
     return f"""## sim2real independent: {len(rows)} cases
 
 | target (the issue's, section 5) | measured | target | met |
@@ -257,8 +262,9 @@ def summarise(rows: list[dict[str, Any]]) -> str:
 Detectable: a perfect model of the effect could shrink the nominal model's held-out
 prediction gap by >= {DETECTABLE:.0%} (`sim2real/independent/yardstick.py`: the run against
 its twin without the effect, from the plant itself). Single effects named, per class (all,
-detectable or not): {classes}. Pairs with one of the two found:
-{frac([r for r in rows if r['category'] == 'pair'], 'one_ok')}. False pairs (a pair
+detectable or not): {classes}. A pair is detectable when each of its effects is (the run
+against its twin without that effect). All pairs, detectable or not: both found
+{frac(pairs, 'both_ok')}, one of the two found {frac(pairs, 'one_ok')}. False pairs (a pair
 reported on a clean, single or out-of-vocabulary run):
 {frac([r for r in rows if r['category'] != 'pair'], 'false_pair')}.
 

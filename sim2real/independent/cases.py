@@ -41,9 +41,12 @@ CONTROLLERS = {"arm6": ("pd_gravity", "computed_torque", "pid", "mpc"),
 REFERENCES = ("viapoints", "chirp", "multisine")
 NOISE_KINDS = ("white", "coloured", "quantised")
 QD_SOURCES = ("tachometer", "diff", "diff_lp")
-#: Bodies a payload may sit on, and its mass range (kg) and centre offset (m).
+#: Bodies a payload may sit on, its mass as a share of its host's (the body, or the first
+#: massive body up its chain) and its centre offset (m). The smallest share is three times
+#: the nominal mass error below: a payload inside that error is a mass error, which no
+#: recording can tell from the nominal model's own.
 PAYLOAD_BODIES = {"arm6": ("link2", "link3", "link4", "link5", "ee"), "crane": ("link3", "ee")}
-PAYLOAD_MASS = {"arm6": (0.3, 8.0), "crane": (30.0, 800.0)}
+PAYLOAD_SHARE = (0.12, 0.5)
 PAYLOAD_OFFSET = {"arm6": 0.08, "crane": 0.6}
 #: Nominal-parameter error of every plant: each body's mass and inertia scaled by
 #: ``1 + e``, ``e`` uniform in +-this.
@@ -163,6 +166,15 @@ def slides(robot: Robot) -> np.ndarray:
     return np.array([robot.chain.joint_kind(n) == "slide" for n in robot.joint_names])
 
 
+def host_mass(robot: Robot, body: str) -> float:
+    """Mass of ``body``, or of the first body up its chain that has one, kg."""
+    m = robot.model()
+    b = m.body(body).id
+    while m.body_mass[b] <= 0.0 and b > 0:
+        b = m.body_parentid[b]
+    return float(m.body_mass[b])
+
+
 def link_inertia(robot: Robot) -> np.ndarray:
     """Diagonal of the nominal mass matrix at mid-range, actuator order, kg m^2 or kg."""
     m = robot.model()
@@ -213,7 +225,7 @@ def draw_effect(kind: str, robot: Robot, rng: np.random.Generator,
     if kind == "payload":
         body = str(rng.choice([b for b in PAYLOAD_BODIES[robot.name] if b not in avoid]
                               or PAYLOAD_BODIES[robot.name]))
-        mass = _loguniform(rng, *PAYLOAD_MASS[robot.name])
+        mass = host_mass(robot, body) * _loguniform(rng, *PAYLOAD_SHARE)
         offset = rng.normal(size=3)
         offset *= PAYLOAD_OFFSET[robot.name] * rng.uniform(0, 1) / np.linalg.norm(offset)
         size = rng.uniform(0.3, 1.0, 3) * (0.15 if robot.name == "arm6" else 1.5)
