@@ -20,20 +20,18 @@ import argparse
 import json
 import time
 from collections import Counter
-from concurrent.futures import ProcessPoolExecutor
-from contextlib import nullcontext
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from simgap.models import load_robot
 from simgap.models.effects.spec import parse_spec, to_spec
 from simgap.sim2real.dataset import write_text_atomic
 from simgap.sim2real.diagnose import diagnose
 from simgap.sim2real.recorder import record
-from simgap.sim2real.tables import read_rows, write_rows
+from simgap.sim2real.tables import read_rows, run_cases, write_rows
 from simgap.sim2real.truth_replay import truth_shrink
 
 #: The fresh seed of the reported numbers (tuning looked at seed 0 only).
@@ -297,19 +295,9 @@ def run_check(cases: int, seed: int, out: Path, seconds: float = 20.0, workers: 
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     rows = read_rows(out / "check.csv", seed=seed, seconds=seconds)
-    have = {r["case"] for r in rows}
-    todo = [k for k in range(cases) if k not in have]
-    summary = summarise(rows) if rows else ""
-    with ProcessPoolExecutor(workers) if workers > 1 else nullcontext() as pool:
-        results = (pool.map(run_case, todo, [seed] * len(todo), [seconds] * len(todo))
-                   if pool is not None else (run_case(k, seed, seconds) for k in todo))
-        for row in tqdm(results, total=len(todo), desc="sim2real check", leave=False):
-            rows.append(row)
-            rows.sort(key=lambda r: r["case"])
-            summary = _write(rows, out, cases, seed, seconds)
-    if rows and not summary:
-        summary = _write(rows, out, cases, seed, seconds)
-    return summary
+    return run_cases(rows, cases, partial(run_case, seed=seed, seconds=seconds),
+                     partial(_write, out=out, cases=cases, seed=seed, seconds=seconds),
+                     workers, "sim2real check")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

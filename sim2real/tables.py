@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import csv
 import io
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from simgap.sim2real.dataset import write_text_atomic
 
@@ -56,3 +59,27 @@ def share(rows: Iterable[dict[str, Any]], key: str) -> float | None:
     """The share of rows whose ``key`` is true, among those that have it (None if none)."""
     vals = [bool(r[key]) for r in rows if r.get(key) is not None]
     return float(np.mean(vals)) if vals else None
+
+
+def run_cases(rows: list[dict[str, Any]], cases: int, case_fn: Callable[[int], dict[str, Any]],
+              write: Callable[[list[dict[str, Any]]], str], workers: int = 1,
+              desc: str = "cases") -> str:
+    """Run the cases ``0 .. cases - 1`` that ``rows`` lacks, resumably, with a progress bar.
+
+    ``case_fn(index)`` gives a case's row (a picklable callable where ``workers > 1``:
+    the cases then run in that many processes, in any order, with the same rows); after
+    each, ``rows`` is sorted by ``case`` and ``write(rows)`` saves them and returns the
+    summary, which this returns (also when nothing was left to run).
+    """
+    have = {r["case"] for r in rows}
+    todo = [k for k in range(cases) if k not in have]
+    summary = ""
+    with ProcessPoolExecutor(workers) if workers > 1 else nullcontext() as pool:
+        results = pool.map(case_fn, todo) if pool is not None else map(case_fn, todo)
+        for row in tqdm(results, total=len(todo), desc=desc, leave=False):
+            rows.append(row)
+            rows.sort(key=lambda r: r["case"])
+            summary = write(rows)
+    if rows and not todo:
+        summary = write(rows)
+    return summary

@@ -235,9 +235,9 @@ def test_runner_is_resumable_and_summarises(tmp_path):
     """A rerun keeps the finished cases; the summary holds the targets table."""
     calls = []
 
-    def runner(index, seed, seconds, out, cache):
+    def runner(index, seed, seconds, out_dir=None, cache=None):
         calls.append(index)
-        return _fake_row(index, seed, seconds, out, cache)
+        return _fake_row(index, seed, seconds, out_dir, cache)
 
     import simgap.sim2real.independent.benchmark as bench
 

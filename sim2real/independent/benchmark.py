@@ -21,20 +21,18 @@ import json
 import tempfile
 import time
 from collections import Counter
-from concurrent.futures import ProcessPoolExecutor
-from contextlib import nullcontext
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from simgap.sim2real.dataset import Dataset, load, save, write_text_atomic
 from simgap.sim2real.independent.cases import Case, draw_case
 from simgap.sim2real.independent.generate import generate
 from simgap.sim2real.independent.plant import steady_wind_force
 from simgap.sim2real.independent.yardstick import DETECTABLE, detectability, nominal_gap
-from simgap.sim2real.tables import frac, read_rows, share, write_rows
+from simgap.sim2real.tables import frac, read_rows, run_cases, share, write_rows
 
 #: Seeds tuning may look at, and the fresh seed of the headline numbers.
 DEVELOPMENT_SEEDS = tuple(range(0, 100))
@@ -312,21 +310,10 @@ def run_independent(cases: int, seed: int, out: Path, seconds: float = 20.0,
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     rows = read_rows(out / CSV_NAME, seed=seed, seconds=seconds)
-    have = {r["case"] for r in rows}
-    todo = [k for k in range(cases) if k not in have]
-    summary = summarise(rows) if rows else ""
-    n = len(todo)
-    with ProcessPoolExecutor(workers) if workers > 1 else nullcontext() as pool:
-        args = ([seed] * n, [seconds] * n, [out] * n, [cache] * n)
-        results = (pool.map(run_case, todo, *args) if pool is not None
-                   else (run_case(k, seed, seconds, out, cache) for k in todo))
-        for row in tqdm(results, total=n, desc="sim2real independent", leave=False):
-            rows.append(row)
-            rows.sort(key=lambda r: r["case"])
-            summary = _write(rows, out, cases, seed, seconds)
-    if rows and not todo:
-        summary = _write(rows, out, cases, seed, seconds)
-    return summary
+    return run_cases(rows, cases,
+                     partial(run_case, seed=seed, seconds=seconds, out_dir=out, cache=cache),
+                     partial(_write, out=out, cases=cases, seed=seed, seconds=seconds),
+                     workers, "sim2real independent")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
