@@ -31,11 +31,18 @@ from simgap.models.effects.spec import parse_spec, to_spec
 from simgap.sim2real.dataset import write_text_atomic
 from simgap.sim2real.diagnose import diagnose
 from simgap.sim2real.recorder import record
-from simgap.sim2real.tables import read_rows, run_cases, write_rows
+from simgap.sim2real.tables import (
+    add_case_arguments,
+    case_folder,
+    read_rows,
+    run_cases,
+    write_rows,
+)
 from simgap.sim2real.truth_replay import truth_shrink
 
 #: The fresh seed of the reported numbers (tuning looked at seed 0 only).
 TEST_SEED = 2000
+FOLDER = "results/sim2real/check"
 
 EFFECT_TYPES = ("none", "joint_friction", "payload", "actuator_delay", "sensor_bias", "backlash",
                 "joint_elasticity", "link_elasticity")
@@ -302,19 +309,13 @@ def run_check(cases: int, seed: int, out: Path, seconds: float = 20.0, workers: 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``simgap sim2real check``."""
-    p.add_argument("--cases", type=int, default=20)
-    p.add_argument("--seed", type=int, default=TEST_SEED,
-                   help=f"benchmark seed (development: 0; the fresh test seed: {TEST_SEED})")
-    p.add_argument("--seconds", type=float, default=20.0)
-    p.add_argument("--out", type=Path, default=Path("results/sim2real/check"),
-                   help="output folder (check.csv, check.md)")
-    p.add_argument("--workers", type=int, default=1, help="cases run in parallel processes")
+    add_case_arguments(p, FOLDER, 20, TEST_SEED, "0")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     if args.cases < 1:
         raise ValueError(f"--cases must be >= 1, got {args.cases}")
-    print(run_check(args.cases, args.seed, args.out, seconds=args.seconds,
+    print(run_check(args.cases, args.seed, case_folder(args, FOLDER), seconds=args.seconds,
                     workers=args.workers))
     return 0

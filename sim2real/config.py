@@ -149,8 +149,9 @@ class DiagnosisConfig:
     motor_excess: float = 5.0
     motor_replay_left: float = 0.1
     #: Fit a gear play beside the spring at every motor-side joint, not only where the
-    #: encoder rattles: a loaded play rarely rattles (one more simulation fit per joint).
-    play_everywhere: bool = True
+    #: encoder rattles (a loaded play rarely rattles). Off: on the development runs it
+    #: named no play more and doubled the crane's CPU (``results/sim2real/README.md``).
+    play_everywhere: bool = False
     motor_joints: int = 1
 
     # --- motor-side fits (backlash, joint elasticity; simgap.sim2real.motor_side) --------

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
 import io
 from collections.abc import Callable, Iterable
@@ -83,3 +84,21 @@ def run_cases(rows: list[dict[str, Any]], cases: int, case_fn: Callable[[int], d
     if rows and not todo:
         summary = write(rows)
     return summary
+
+
+def add_case_arguments(p: argparse.ArgumentParser, folder: str, cases: int, test_seed: int,
+                       dev_seeds: str) -> None:
+    """The options every case benchmark takes; ``--out`` defaults to ``folder/seed<SEED>``."""
+    p.add_argument("--cases", type=int, default=cases)
+    p.add_argument("--seed", type=int, default=test_seed,
+                   help=f"benchmark seed (development: {dev_seeds}; the fresh test seed: "
+                        f"{test_seed})")
+    p.add_argument("--seconds", type=float, default=20.0)
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"output folder (default {folder}/seed<SEED>)")
+    p.add_argument("--workers", type=int, default=1, help="cases run in parallel processes")
+
+
+def case_folder(args: argparse.Namespace, folder: str) -> Path:
+    """``args.out``, or ``folder/seed<SEED>``."""
+    return Path(args.out) if args.out is not None else Path(folder) / f"seed{args.seed}"

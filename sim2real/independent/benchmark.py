@@ -32,11 +32,20 @@ from simgap.sim2real.independent.cases import Case, draw_case
 from simgap.sim2real.independent.generate import generate
 from simgap.sim2real.independent.plant import steady_wind_force
 from simgap.sim2real.independent.yardstick import DETECTABLE, detectability, nominal_gap
-from simgap.sim2real.tables import frac, read_rows, run_cases, share, write_rows
+from simgap.sim2real.tables import (
+    add_case_arguments,
+    case_folder,
+    frac,
+    read_rows,
+    run_cases,
+    share,
+    write_rows,
+)
 
 #: Seeds tuning may look at, and the fresh seed of the headline numbers.
 DEVELOPMENT_SEEDS = tuple(range(0, 100))
 TEST_SEED = 1000
+FOLDER = "results/sim2real/independent"
 #: Identifiable parameters must come within this share of the truth (a delay: or within
 #: one sample period, the resolution of the data).
 PARAM_TOLERANCE = 0.2
@@ -318,19 +327,15 @@ def run_independent(cases: int, seed: int, out: Path, seconds: float = 20.0,
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The ``simgap sim2real independent`` options."""
-    p.add_argument("--cases", type=int, default=24)
-    p.add_argument("--seed", type=int, default=TEST_SEED,
-                   help=f"benchmark seed (development: 0-99; the fresh test seed: {TEST_SEED})")
-    p.add_argument("--seconds", type=float, default=20.0)
-    p.add_argument("--out", type=Path, default=Path("results/sim2real/independent"))
-    p.add_argument("--workers", type=int, default=1, help="cases run in parallel processes")
+    add_case_arguments(p, FOLDER, 24, TEST_SEED, "0-99")
     p.add_argument("--data-cache", type=Path, default=None,
                    help="keep the simulated runs here and reuse them (tuning reruns)")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    print(run_independent(args.cases, args.seed, args.out, seconds=args.seconds,
+    print(run_independent(args.cases, args.seed, case_folder(args, FOLDER),
+                          seconds=args.seconds,
                           workers=args.workers, cache=args.data_cache))
     return 0
 
