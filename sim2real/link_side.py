@@ -101,7 +101,12 @@ def link_fit(sig: Signals, joint: str, found: dict[str, Any] | None = None) -> F
     t = found or fit_transmission(sig, joint)
     if not t["stiffness"] > 0:
         return None
-    rotor = max(t["rotor"], 1e-6)
+    # a rotor the run cannot resolve (estimated at or below zero) is held where the motor
+    # mode stays below ``cfg.motor_mode_nyquist`` of the encoder's Nyquist frequency, as
+    # a simulated spring's is (:mod:`.motor_side`), and flagged
+    nyquist = sig.cfg.motor_mode_nyquist * np.pi / sig.dt
+    floor = max(t["stiffness"] / nyquist**2, 1e-6)
+    rotor = max(t["rotor"], floor)
     if t["width"] > 0:
         eff = Backlash(location=joint, width=t["width"], rotor=rotor)
         names = ("width", "rotor")
@@ -121,9 +126,15 @@ def link_fit(sig: Signals, joint: str, found: dict[str, Any] | None = None) -> F
     qpos[:, lq], qvel[:, lv] = q[:, j], qd[:, j]
     params = {k: float(getattr(eff, k)) for k in names}
     hyp = Hypothesis((eff,), label=f"{eff.name}:{joint}", hidden=(qpos, qvel))
-    fit = Fit(Candidate(eff.name, joint), params, {k: True for k in params}, len(params), None,
+    ident = {k: True for k in params}
+    ident["rotor"] = bool(t["rotor"] > floor)
+    fit = Fit(Candidate(eff.name, joint), params, ident, len(params), None,
               hyp, eff, mode="link_encoder")
     fit.intervals = {k: tuple(t["intervals"][k]) for k in names if k in t["intervals"]}
+    if not ident["rotor"]:
+        fit.notes.append(f"{eff.name}:{joint}: rotor is not identifiable (its estimate "
+                         f"{t['rotor']:.3g} is below what the encoder's rate resolves; held at "
+                         f"{floor:.3g})")
     fit.notes.append(f"{eff.name}:{joint} measured by its link-side encoder: deflection "
                      f"{t['deflection_rms']:.3g} RMS, correlation with the link torque "
                      f"{t['torque_correlation']:.2f}")
