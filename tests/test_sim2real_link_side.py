@@ -43,3 +43,17 @@ def test_measured_spring_replays_from_the_measured_link(spring_run):
     nominal = gap(metric_errors(sig, Hypothesis(), starts, sig.horizon))
     assert gap(metric_errors(sig, fit.hypothesis, starts, sig.horizon)) < 0.5 * nominal
     assert np.isfinite(fit.intervals["stiffness"]).all()
+
+
+def test_a_rotor_the_run_cannot_resolve_is_held_replayable_and_flagged(spring_run):
+    """A measured stiffness with a rotor estimated at zero (as on the KR300) replays: its
+    rotor is held where the motor mode stays under the encoder's Nyquist frequency."""
+    sig = spring_run
+    t = {**fit_transmission(sig, "q2"), "rotor": 0.0, "stiffness": 5e6}
+    fit = link_fit(sig, "q2", found=t)
+    omega = np.sqrt(5e6 / fit.parameters["rotor"])
+    assert omega <= sig.cfg.motor_mode_nyquist * np.pi / sig.dt * (1 + 1e-9)
+    assert not fit.identifiable["rotor"] and fit.identifiable["stiffness"]
+    assert any("rotor is not identifiable" in n for n in fit.notes)
+    starts = window_starts(sig, sig.val, sig.horizon)
+    assert np.isfinite(gap(metric_errors(sig, fit.hypothesis, starts, sig.horizon)))
