@@ -1,13 +1,14 @@
 """Transmissions seen directly: a run with link-side (secondary) encoders, ``q_link``.
 
-Where a joint has both encoders, its transmission's deflection ``q - q_link`` (motor minus
-link) is measured, and so is what the link needs: the torque ``tau_l`` of the nominal
-inverse dynamics with the measured link positions in place of the motor ones. A spring
-passes ``tau_l = k (d - d0) + b dd/dt`` (``d0``: the encoders' zero offset); a play adds a
-dead zone, ``d = tau_l / k + w/2 sign(tau_l) + d0``. Both are linear regressions on the
-training rows (:func:`fit_transmission`); the rotor's inertia is what the motor torque
-``u - tau_l`` accelerates. The fitted spring (or play) is replayed from the *measured* link
-state, so no observer is needed (:func:`link_fit`).
+Where a joint has both encoders, its transmission's deflection ``d = q - q_link`` (motor
+minus link) is measured. A spring carries what the motor torque does not spend on the
+rotor: ``d = (u - J_r a_m) / k + d0`` (``d0``: the encoders' zero offset; the deflection
+carries the encoders' noise, so it is the regressand), and ``u - J_r a_m - k d = b dd/dt +
+e0``. A play adds a dead zone, ``d = tau_l / k + w/2 sign(tau_l) + d0``, with ``tau_l`` the
+nominal inverse dynamics at the measured link positions; the rotor's inertia is what
+``u - tau_l`` accelerates. All are linear regressions on the training rows
+(:func:`fit_transmission`). The fitted spring (or play) is replayed from the *measured*
+link state, so no observer is needed (:func:`link_fit`).
 """
 
 from __future__ import annotations
@@ -57,13 +58,27 @@ def fit_transmission(sig: Signals, joint: str) -> dict[str, Any]:
     rate = np.gradient(defl, sig.dt)
     tr = sig.train
     c = min(1.0, 2 * sig.cutoff * sig.dt)
-    # spring: tau = k d + b dd/dt + e0
-    x = np.stack([defl, rate, np.ones_like(defl)], axis=1)[tr]
-    theta, res, *_ = np.linalg.lstsq(x, tau[tr], rcond=None)
-    s2 = float(np.sum((tau[tr] - x @ theta) ** 2)) / max(tr.sum() * c - 3, 1)
-    cov = s2 / c * np.linalg.pinv(x.T @ x)
-    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    k, b = float(theta[0]), float(theta[1])
+    # the transmission carries what the motor torque does not accelerate the rotor with:
+    # d = (u - J_r a_m) / k + d0, so the compliance (and J_r / k) come from regressing the
+    # deflection on u and the motor's acceleration (the deflection, a difference of two
+    # encoders, carries the noise; the link's own model, which may miss a counterbalance
+    # or a payload, is not needed); then the damping from u - J_r a_m - k d = b dd/dt + e0
+    a_m = sig.lp(sig.a[:, j])
+    u = sig.lp(sig.u[:, j])
+    xc = np.stack([u, a_m, np.ones_like(u)], axis=1)[tr]
+    thc, *_ = np.linalg.lstsq(xc, defl[tr], rcond=None)
+    s2c = float(np.sum((defl[tr] - xc @ thc) ** 2)) / max(tr.sum() * c - 3, 1)
+    se_c = float(np.sqrt(max((s2c / c * np.linalg.pinv(xc.T @ xc))[0, 0], 0.0)))
+    comp = float(thc[0])
+    k = 1.0 / comp if comp != 0 else 0.0
+    se_k = se_c / comp**2 if comp != 0 else np.inf  # delta method
+    carried = u - (-thc[1] / comp if comp != 0 else 0.0) * a_m
+    xb = np.stack([rate, np.ones_like(rate)], axis=1)[tr]
+    thb, *_ = np.linalg.lstsq(xb, carried[tr] - k * defl[tr], rcond=None)
+    s2b0 = float(np.sum((carried[tr] - k * defl[tr] - xb @ thb) ** 2)) / max(tr.sum() * c - 2, 1)
+    se_b = float(np.sqrt(max((s2b0 / c * np.linalg.pinv(xb.T @ xb))[0, 0], 0.0)))
+    b = float(thb[0])
+    se = np.array([se_k, se_b])
     # play: d = tau / k + (w / 2) sign(tau) + d0 (a dead zone the deflection crosses)
     scale = max(float(np.std(tau[tr])), 1e-12)
     xs = np.stack([tau, np.tanh(tau / (0.02 * scale)), np.ones_like(tau)], axis=1)[tr]
@@ -73,8 +88,7 @@ def fit_transmission(sig: Signals, joint: str) -> dict[str, Any]:
     half = float(th2[1])
     play = half > 0 and scipy.stats.norm.sf(half / max(se2[1], 1e-300)) < sig.cfg.alpha
     # rotor: u - tau = J_r a_motor (+ what the motor's own friction adds)
-    a_m = sig.lp(sig.a[:, j])
-    load = sig.lp(sig.u[:, j]) - tau
+    load = u - tau
     rotor = float(np.dot(a_m[tr], load[tr]) / max(np.dot(a_m[tr], a_m[tr]), 1e-300))
     corr = float(np.corrcoef(defl[tr], tau[tr])[0, 1]) if np.std(defl[tr]) > 0 else 0.0
     return {
@@ -84,11 +98,12 @@ def fit_transmission(sig: Signals, joint: str) -> dict[str, Any]:
                       "damping": [b - 1.96 * se[1], b + 1.96 * se[1]],
                       "width": [2 * (half - 1.96 * se2[1]), 2 * (half + 1.96 * se2[1])]},
         "deflection_rms": float(np.std(defl[tr])), "torque_correlation": corr,
-        "stiffness_t": float(k / se[0]) if se[0] > 0 else 0.0,
+        "stiffness_t": float(comp / se_c) if se_c > 0 else 0.0,
         # a transmission is seen when the deflection follows the link torque (positive
         # stiffness, one-sided test at cfg.alpha)
-        "significant": bool(k > 0 and se[0] > 0
-                            and scipy.stats.norm.sf(k / se[0]) < sig.cfg.alpha),
+        # (the compliance's own test: a deflection that follows the torque)
+        "significant": bool(comp > 0 and se_c > 0
+                            and scipy.stats.norm.sf(comp / se_c) < sig.cfg.alpha),
     }
 
 
