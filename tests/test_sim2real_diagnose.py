@@ -117,3 +117,25 @@ def test_parameters_are_printed_to_the_digits_their_interval_supports() -> None:
     assert round_to_interval(73.9738127851639, (72.1, 75.9)) == 74.0
     assert round_to_interval(0.0123456, (0.0120, 0.0127)) == 0.01235
     assert round_to_interval(5.0, (5.0, 5.0)) == 5.0
+
+
+def test_play_beside_the_spring_where_the_encoder_rattles_or_everywhere(monkeypatch) -> None:
+    """``_transmissions`` fits a spring at each joint, and a play where the joint rattles (or
+    at every joint with ``play_everywhere``)."""
+    from types import SimpleNamespace
+
+    calls: list[str] = []
+    monkeypatch.setattr(pipeline.registry, "fit_candidate",
+                        lambda sig, cand, target=None, base=None: calls.append(cand.key))
+    robot = SimpleNamespace(joint_names=("q1", "q2"))
+    sig = SimpleNamespace(nominal=SimpleNamespace(robot=robot),
+                          dataset=SimpleNamespace(link_joints=[]))
+    for everywhere, want in ((False, ["joint_elasticity:q1", "joint_elasticity:q2",
+                                      "backlash:q2"]),
+                             (True, ["joint_elasticity:q1", "backlash:q1",
+                                     "joint_elasticity:q2", "backlash:q2"])):
+        calls.clear()
+        cfg = DiagnosisConfig(play_everywhere=everywhere)
+        run = SimpleNamespace(sig=sig, free={"q2"}, rattler=None, cfg=cfg)
+        pipeline._transmissions(run, ["q1", "q2"])
+        assert calls == want
