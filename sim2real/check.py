@@ -34,6 +34,7 @@ from simgap.sim2real.recorder import record
 from simgap.sim2real.tables import (
     add_case_arguments,
     case_folder,
+    frac,
     read_rows,
     run_cases,
     write_rows,
@@ -220,10 +221,6 @@ def summarise(rows: list[dict[str, Any]]) -> str:
     body = "\n".join(f"| {t} | " + " | ".join(str(conf[(t, f)]) for f in labels) + " |"
                      for t in labels)
 
-    def frac(rs: list[dict[str, Any]], key: str) -> str:
-        vals = [bool(r[key]) for r in rs if r.get(key) is not None]
-        return f"{np.mean(vals):.1%} of {len(vals)}" if vals else "n/a"
-
     eff = [r for r in single if r["true_effect"] != "none"]
     clean = [r for r in single if r["true_effect"] == "none"]
     shr = [r["shrink"] for r in eff if r["effect_ok"]]
@@ -258,10 +255,10 @@ def summarise(rows: list[dict[str, Any]]) -> str:
 - single-effect or clean cases reported as a pair (false pairs): {frac(single, 'false_pair')}
 - median held-out shrink, correctly named: {np.median(shr) if shr else float('nan'):.1%}
 - CPU per diagnosis: median {np.median(cpu):.1f} s, max {max(cpu):.1f} s
-{_per_robot(rows, frac)}"""
+{_per_robot(rows)}"""
 
 
-def _per_robot(rows: list[dict[str, Any]], frac: Any) -> str:
+def _per_robot(rows: list[dict[str, Any]]) -> str:
     """One line per robot: named, clean, location, pair accuracy and case count."""
     lines = []
     for name in sorted({r["robot"] for r in rows}):

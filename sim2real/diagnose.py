@@ -449,8 +449,6 @@ def _score_one(run: Run, f: Fit, ref: np.ndarray, screened: Screened | None,
     replays better; the better-scored of the two is kept.
     """
     sig = run.sig
-    err = (validation_errors(run, f) if hyp is None
-           else metric_errors(sig, hyp, run.val, run.horizon))
     if hyp is None and f.past_free is not None and not observed_only:
         alt = replace(f, hypothesis=f.past_free, mode="preroll", past_free=None)
         one = _score_one(run, alt, ref, screened, levels, min_gain, n_params=n_params,
@@ -461,6 +459,8 @@ def _score_one(run: Run, f: Fit, ref: np.ndarray, screened: Screened | None,
         if kept is two:  # ``alt`` is dropped: its id may be reused, so is its cached replay
             run.replays.pop(id(alt), None)
         return kept
+    err = (validation_errors(run, f) if hyp is None
+           else metric_errors(sig, hyp, run.val, run.horizon))
     if f.hypothesis.hidden is not None and f.mode != "link_encoder":  # (a measured link
         if f.mode == "preroll":                                          # is no estimate)
             short = disturbance_reference(run, base, round(run.cfg.preroll_s / sig.dt))
