@@ -11,7 +11,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	# torch first, pinned: 2.13.0 is the CPU build on our machines; any other version pulls CUDA.
 	$(BIN)/python -m pip install --quiet torch==2.13.0
-	$(BIN)/python -m pip install --quiet -e ".[rl,test]"
+	$(BIN)/python -m pip install --quiet -e ".[rl,dist,test]"
 	touch $(STAMP)
 
 .PHONY: install demo test lint clean

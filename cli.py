@@ -15,8 +15,9 @@ COMMAND_MODULES = (
     "simgap.envs.cli",
     "simgap.mpc.cli",
     "simgap.baselines.cli",
+    "simgap.baselines.bench.cli",
     "simgap.models.cli",
-    "simgap.perf",
+    "simgap.envs.bench",
     "simgap.demo",
     "simgap.sim2real.cli",
 )

@@ -8,12 +8,13 @@ and the shared evaluation loop that the RL baselines use too.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import platform
 import time
 from pathlib import Path
 from typing import Any
+
+from simgap.files import write_csv, write_text
 
 ENV_ID = "simgap/Arm6Reach-v0"
 
@@ -38,10 +39,10 @@ def run_demo(out: Path, episodes: int = 5, seed: int = 0) -> list[dict[str, Any]
         traces[name] = [r.pop("trace")["dist"] for r in result]
         for r in result:
             rows.append({"policy": name, "wall_s_all_episodes": round(wall, 2), **r})
-    _write_csv(out / "episodes.csv", rows)
+    write_csv(out / "episodes.csv", rows)
     meta = {"command": f"simgap demo --episodes {episodes} --seed {seed}", "env": ENV_ID,
             "python": platform.python_version(), "versions": _versions()}
-    _atomic_write(out / "meta.json", json.dumps(meta, indent=2))
+    write_text(out / "meta.json", json.dumps(meta, indent=2))
     _plot(out / "demo.png", traces, rows)
     return rows
 
@@ -55,24 +56,6 @@ def _versions() -> dict[str, str]:
 
     return {"simgap": simgap.__version__, "mujoco": mujoco.__version__,
             "gymnasium": gymnasium.__version__, "casadi": casadi.__version__}
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-
-
-def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    keys: list[str] = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
-    tmp = path.with_name(path.name + ".tmp")
-    with tmp.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=keys)
-        writer.writeheader()
-        writer.writerows(rows)
-    tmp.replace(path)
 
 
 def _plot(path: Path, traces: dict[str, list[list[float]]], rows: list[dict[str, Any]]) -> None:

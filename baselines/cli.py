@@ -7,16 +7,15 @@ and ``simgap evaluate --policy random`` work without the ``rl`` extra.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
-import os
 import re
-import tempfile
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
 import numpy as np
+
+from simgap import files
 
 #: Algorithms of ``simgap train``.
 ALGO_CHOICES = ("ppo", "sac", "rslrl_ppo")
@@ -151,17 +150,7 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, float]:
 
 def write_csv(rows: list[dict[str, Any]], path: Path) -> None:
     """Write one row per episode (columns: the union of keys), via a temp file and rename."""
-    columns: list[str] = []
-    for row in rows:
-        columns += [k for k in row if k not in columns]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=columns)
-        writer.writeheader()
-        writer.writerows(rows)
-    os.chmod(tmp, 0o644)  # mkstemp makes it private
-    os.replace(tmp, path)
+    files.write_csv(path, rows)
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:

@@ -3,8 +3,12 @@
 rsl-rl (ETH Zurich / NVIDIA, used by Isaac Lab) expects its own vectorised env contract
 (``rsl_rl.env.VecEnv``): observations as a ``TensorDict`` of groups, one ``dones`` tensor, the
 time-outs in ``extras["time_outs"]`` (for bootstrapping), and an env that resets itself inside
-``step``. :class:`GymVecEnv` provides that over Gymnasium's ``SyncVectorEnv`` in same-step
-autoreset mode. The observation goes into the group ``"policy"``, used by actor and critic.
+``step``. :class:`GymVecEnv` provides that over simgap's batched vector env
+(``gym.make_vec(..., vectorization_mode="vector_entry_point")``: all envs stepped in C by one
+``mujoco.batch`` call), the envs that finished a step reset at once with a ``reset_mask``;
+where an env has no batched form or its effects act per substep, over Gymnasium's
+``SyncVectorEnv`` in same-step autoreset mode. The observation goes into the group
+``"policy"``, used by actor and critic.
 
 A run directory ``OUT`` holds ``config.json`` (as for SB3), ``model_<I>.pt`` (rsl-rl checkpoints,
 after learning iteration ``I``; ``(I + 1) * num_steps_per_env * n_envs`` env steps done), the
@@ -42,6 +46,8 @@ CHECKPOINT_RE = re.compile(r"^model_(\d+)\.pt$")
 class GymVecEnv(VecEnv):
     """``num_envs`` copies of a Gymnasium env behind rsl-rl's ``VecEnv`` interface.
 
+    ``batched``: whether the envs are simgap's batched vector env (else ``SyncVectorEnv``);
+    ``batched=None`` takes it where the env has one and accepts the ``env_kwargs``.
     Actions are clipped to the action space (rsl-rl samples an unbounded Gaussian).
     ``extras["time_outs"]`` marks truncations that are not terminations, and
     ``extras["log"]["Episode/success_rate"]`` the success of the episodes that just ended
@@ -49,20 +55,32 @@ class GymVecEnv(VecEnv):
     """
 
     def __init__(self, env_id: str, num_envs: int, seed: int, env_kwargs: dict[str, Any],
-                 device: str = "cpu") -> None:
+                 device: str = "cpu", batched: bool | None = None) -> None:
         def make() -> gym.Env:
             return gym.make(env_id, **env_kwargs)
 
-        self.envs = gym.vector.SyncVectorEnv([make] * num_envs,
-                                             autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+        self.envs: gym.vector.VectorEnv | None = None
+        if batched is not False and gym.spec(env_id).vector_entry_point is not None:
+            try:
+                self.envs = gym.make_vec(env_id, num_envs, vectorization_mode="vector_entry_point",
+                                         **env_kwargs)
+            except ValueError:  # effects that act per substep: only the sync env runs them
+                if batched:
+                    raise
+        elif batched:
+            raise ValueError(f"{env_id} has no batched vector env")
+        self.batched = self.envs is not None
+        if self.envs is None:
+            self.envs = gym.vector.SyncVectorEnv(
+                [make] * num_envs, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
         space = self.envs.single_action_space
         if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
             raise ValueError(f"rslrl_ppo needs a flat Box action space, {env_id} has {space}")
         self.low, self.high = space.low, space.high
         self.num_envs = num_envs
         self.num_actions = space.shape[0]
-        spec = self.envs.envs[0].spec
-        self.max_episode_length = int(spec.max_episode_steps or 1000) if spec else 1000
+        limit = env_kwargs.get("max_episode_steps", gym.spec(env_id).max_episode_steps)
+        self.max_episode_length = int(limit or 1000)
         self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long, device=device)
         self.device = device
         self.cfg = {"env_id": env_id, "env_kwargs": env_kwargs}
@@ -82,13 +100,18 @@ class GymVecEnv(VecEnv):
         a = np.clip(actions.detach().cpu().numpy(), self.low, self.high)
         obs, reward, terminated, truncated, info = self.envs.step(a)
         done = terminated | truncated
+        final = info.get("final_info", {})
+        if self.batched:  # next-step autoreset: the done envs' info is this step's own
+            final = info
+            if done.any():  # reset them now, so that obs is their next episode's first
+                fresh, _ = self.envs.reset(options={"reset_mask": done})
+                obs = np.where(done[:, None], fresh, obs)
         self.episode_length_buf += 1
         self.episode_length_buf[torch.as_tensor(done, device=self.device)] = 0
         extras: dict[str, Any] = {
             "time_outs": torch.as_tensor(truncated & ~terminated, device=self.device),
             "log": {},
         }
-        final = info.get("final_info", {})
         if done.any() and "is_success" in final:
             mask = final.get("_is_success", done) & done
             if mask.any():

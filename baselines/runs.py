@@ -7,17 +7,17 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import platform
 import re
 import shlex
-import tempfile
 from dataclasses import dataclass, field
 from importlib import metadata, resources
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+
+from simgap.files import write_text
 
 
 @dataclass
@@ -226,11 +226,7 @@ def run_record(args: TrainArgs, n_envs: int, config: dict[str, Any],
 
 def atomic_write_text(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.chmod(tmp, 0o644)  # mkstemp makes it private
-    os.replace(tmp, path)
+    write_text(path, text)
 
 
 def write_record(path: Path, record: dict[str, Any]) -> None:

@@ -13,6 +13,7 @@ import numpy as np
 
 from simgap.envs.base import SimgapEnv, ctrl_cost, frame_position, make_config, sq_norm
 from simgap.models.effects.base import Effect
+from simgap.models.effects.contact import Contact
 from simgap.models.effects.wind import Wind
 from simgap.models.mjcf import ROBOT_CONAFFINITY, ROBOT_CONTYPE, add_surface
 from simgap.models.registry import load_robot
@@ -48,6 +49,9 @@ class AssemblyConfig:
     wind_turbulence: float = 0.2
     wind_direction: float = 2.07
     wind_height: float = 10.0
+    push_force: float = 1000.0
+    push_rate: float = 0.5
+    push_duration: float = 0.1
 
     def __post_init__(self) -> None:
         for name in ("frame_skip", "episode_steps", "hold_steps"):
@@ -59,11 +63,11 @@ class AssemblyConfig:
         if not isinstance(self.tip_sensor, bool):
             raise ValueError(f"tip_sensor must be a bool, got {self.tip_sensor!r}")
         for name in ("w_dist", "w_ctrl", "w_sway", "w_success", "init_noise", "preload",
-                     "wind_speed", "wind_turbulence"):
+                     "wind_speed", "wind_turbulence", "push_force", "push_rate"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
-        for name in ("success_tol", "hold_speed", "wind_height"):
+        for name in ("success_tol", "hold_speed", "wind_height", "push_duration"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
@@ -81,6 +85,10 @@ class AssemblyConfig:
         return Wind(speed=self.wind_speed if speed is None else float(speed),
                     turbulence=self.wind_turbulence, direction=self.wind_direction,
                     height=self.wind_height)
+
+    def pushes(self) -> Contact:
+        """The env's ``contact=True`` pushes: ``push_force`` N on a random link."""
+        return Contact(rate=self.push_rate, force=self.push_force, duration=self.push_duration)
 
 
 class CraneTask:
@@ -351,9 +359,14 @@ class CraneAssemblyEnv(SimgapEnv):
     | `wind_turbulence` | `0.2` | Dryden intensity sigma_u / mean speed |
     | `wind_direction` | `2.07` | heading the wind blows to, rad from +x (across the mounted boom) |
     | `wind_height` | `10.0` | height of the turbulence model, m |
+    | `push_force` | `1000.0` | force of a `contact=True` push, N (moves the free tip 5-30 cm) |
+    | `push_rate` | `0.5` | mean pushes per second of `contact=True` |
+    | `push_duration` | `0.1` | length of a push, s |
 
     ## Version History
-    - v0: initial version (simgap 0.1.0).
+    - v0: initial version (simgap 0.1.0). Since 2026-12-22 ``contact=True`` pushes with
+      1000 N (``push_force``), not the arm's 50 N, which moved the 6.6 t machine's tip by
+      under 1 cm.
     """
 
     def __init__(
@@ -376,6 +389,8 @@ class CraneAssemblyEnv(SimgapEnv):
             names += ["tip_deflection", "tip_deflection_rate"]
         slices = {n: slice(3 * k, 3 * k + 3) for k, n in enumerate(names)}
         self._mount_frame = self.task.mount_frame()
+        if contact is True:
+            contact = cfg.pushes()
         self._setup(robot, cfg, slices, _env_wind(wind, cfg), contact, effects, render_mode)
         m = self.model
         self._element_geom = m.geom("element").id

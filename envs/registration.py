@@ -35,8 +35,17 @@ ENV_SPECS: tuple[EnvEntry, ...] = (
 )
 
 
+#: Ids that wrap another env (given as ``env_id=``): registered, not listed as tasks.
+WRAPPER_SPECS: tuple[tuple[str, str], ...] = (
+    ("simgap/RandomizedPlant-v0", "simgap.envs.randomized:RandomizedPlantEnv"),
+)
+
+
 def register_envs() -> None:
     """Register every id in :data:`ENV_SPECS` (a no-op for ids already registered)."""
+    for wid, entry in WRAPPER_SPECS:
+        if wid not in gym.registry:
+            gym.register(id=wid, entry_point=entry, disable_env_checker=True)
     for spec in ENV_SPECS:
         if spec.id in gym.registry:
             continue

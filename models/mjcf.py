@@ -9,6 +9,8 @@ so ``xpos`` of a body is the origin of the seed's frame and no massless bodies a
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -77,6 +79,42 @@ def _add_frame(spec_parent: mujoco.MjsBody, frame: Frame, chain: Chain) -> mujoc
     return body
 
 
+def add_scene(spec: mujoco.MjSpec, floor_half_size: float) -> None:
+    """Light, sky, a checkered floor (1 m squares, a visual only) and the offscreen size.
+
+    The floor has no contact bits (``add_surface`` makes the surfaces things touch); the
+    sky is a blue gradient and the squares let a viewer read distances and motion.
+    """
+    spec.visual.global_.offwidth = 640
+    spec.visual.global_.offheight = 480
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, width=64, height=64,
+                     rgb1=[0.55, 0.7, 0.9], rgb2=[0.95, 0.97, 1.0])
+    spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=64, height=64,
+                     rgb1=[0.82, 0.82, 0.8], rgb2=[0.7, 0.7, 0.68])
+    grid = spec.add_material(name="floor")
+    grid.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "grid"
+    grid.texrepeat = [floor_half_size, floor_half_size]  # one square per metre
+    world = spec.worldbody
+    world.add_light(name="sun", pos=[0, 0, 4], dir=[0, 0, -1],
+                    type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE,
+                   size=[floor_half_size, floor_half_size, 0.05], material="floor",
+                   contype=0, conaffinity=0)
+
+
+def floor_half_size(chain: Chain) -> float:
+    """Half the floor's side, m: at least 3, else the chain's reach plus a metre.
+
+    The reach is the sum of the chain's fixed shifts and its slides' upper limits.
+    """
+    upper = {j.name: abs(j.range[1]) for j in chain.joints}
+    reach = sum(abs(float(upper.get(m.value, 0.0) if m.is_joint else m.value))
+                for f in chain.frames for m in f.moves if m.kind[0] == "t")
+    return float(max(3.0, math.ceil(reach) + 1.0))
+
+
 def build_spec(chain: Chain, model_name: str) -> mujoco.MjSpec:
     """The nominal ``MjSpec``: bodies named after frames, one motor (gear 1) per actuated joint."""
     spec = mujoco.MjSpec()
@@ -86,17 +124,8 @@ def build_spec(chain: Chain, model_name: str) -> mujoco.MjSpec:
     spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{chain.integrator.upper()}")
     spec.compiler.degree = False
     spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)  # see add_surface
-    spec.visual.global_.offwidth = 640
-    spec.visual.global_.offheight = 480
-
-    world = spec.worldbody
-    world.add_light(name="sun", pos=[0, 0, 4], dir=[0, 0, -1],
-                    type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
-    world.add_geom(
-        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.05],
-        rgba=[0.85, 0.85, 0.85, 1], contype=0, conaffinity=0,
-    )
-    bodies: dict[str, mujoco.MjsBody] = {"world": world}
+    add_scene(spec, floor_half_size(chain))
+    bodies: dict[str, mujoco.MjsBody] = {"world": spec.worldbody}
     for frame in chain.frames:
         bodies[frame.name] = _add_frame(bodies[frame.parent], frame, chain)
     _add_geometry(chain, bodies)

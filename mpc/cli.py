@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -48,34 +46,20 @@ def cmd_mpc(args: argparse.Namespace) -> int:
 
     import simgap  # noqa: F401  (registers the envs)
     from simgap.baselines.evaluate import run_episodes
-    from simgap.mpc.ocp import OCPConfig
-    from simgap.mpc.policy import MPCPolicy
+    from simgap.mpc.factory import MPCSettings, make_mpc, resolved
 
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    settings = MPCSettings(solver=args.solver, horizon=args.horizon, interval=args.interval,
+                           model=args.model, integrator=args.integrator, pcd=args.pcd)
     probe = gym.make(args.env)
-    dt = probe.unwrapped.dt
-    omni = hasattr(probe.unwrapped, "pads")
+    settings = resolved(probe, settings)
     probe.close()
-    args.solver = args.solver or ("sqp_hpipm" if omni else "sqp")
-    args.horizon = args.horizon or (15 if omni else 20)
-    config = OCPConfig(horizon=args.horizon, interval=args.interval or 2 * dt,
-                       model=args.model, integrator=args.integrator)
+    args.solver, args.horizon = settings.solver, settings.horizon
     made: list[Any] = []
 
-    def make(env: gym.Env) -> Any:
-        if omni:  # the omni robot: its whole-body OCP
-            from simgap.mpc.omni import OmniOCPConfig
-            from simgap.mpc.omni_policy import OmniMPCPolicy
-
-            omni_cfg = OmniOCPConfig(horizon=args.horizon, interval=args.interval or 2 * dt)
-            made.append(OmniMPCPolicy.from_env(env, args.solver, omni_cfg))
-        elif hasattr(env.unwrapped, "rigid_tip"):  # the crane: its own OCP, k-PCD model
-            from simgap.mpc.crane_policy import CraneMPCPolicy
-
-            made.append(CraneMPCPolicy.from_env(env, pcd=args.pcd, solver=args.solver))
-        else:
-            made.append(MPCPolicy.from_env(env, args.solver, config))
+    def make(env: Any) -> Any:
+        made.append(make_mpc(env, settings))
         return made[-1]
 
     env_kwargs: dict[str, Any] = {"wind": True} if args.wind else {}
@@ -99,17 +83,15 @@ def cmd_mpc(args: argparse.Namespace) -> int:
     print(f"solve time: median {np.median(times):.2f} ms, p95 {np.percentile(times, 95):.2f} ms "
           f"over {times.size} solves; failures {made[0].failures_total}")
     if args.out:
+        from simgap.files import write_csv, write_json
+
         out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
         plant = "".join(f"_{t}" for t in ["pushes"] * args.contact + ["wind"] * args.wind
                         + [e.split(":")[0] for e in args.effects])  # "" for the nominal
         stem = (f"mpc_{args.env.split('/')[-1]}{plant}_{args.solver}_N{args.horizon}"
                 f"_s{args.seed}")
         keys = sorted({k for r in rows for k in r}, key=lambda k: (k not in rows[0], k))
-        with open(out / f"{stem}.csv", "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=keys)
-            w.writeheader()
-            w.writerows(rows)
+        write_csv(out / f"{stem}.csv", rows, keys)
         meta = {"command": "simgap " + " ".join(sys.argv[1:]), "env": args.env,
                 "solver": args.solver, "config": ocp.__dict__, "seed": args.seed,
                 "env_kwargs": {k: list(v) if isinstance(v, tuple) else v
@@ -117,6 +99,6 @@ def cmd_mpc(args: argparse.Namespace) -> int:
                 "episodes": args.episodes, "success_rate": float(success),
                 "solve_ms_median": float(np.median(times)),
                 "solve_ms_p95": float(np.percentile(times, 95))}
-        (out / f"{stem}.json").write_text(json.dumps(meta, indent=2) + "\n")
+        write_json(out / f"{stem}.json", meta)
         print(f"wrote {out / (stem + '.csv')}")
     return 0

@@ -47,7 +47,8 @@ import numpy as np
 from simgap.models.chain import Chain, Frame
 from simgap.models.effects.base import Effect, joint_index, joint_locations
 from simgap.models.effects.payload import PAYLOAD_RADIUS
-from simgap.models.effects.registry import EFFECTS, make_effect
+from simgap.models.effects.ranges import ranges_from_diagnosis
+from simgap.models.effects.registry import make_effect
 from simgap.models.rnea import build_recursive
 from simgap.models.robot import Robot
 from simgap.mpc.ocp import OCPConfig
@@ -137,10 +138,11 @@ def payload_chain(chain: Chain, body: str, mass: float,
 
 def effects_from_diagnosis(result: Mapping[str, Any], robot: Robot,
                            two_effect: bool = False) -> tuple[Effect, ...]:
-    """The effect objects a :func:`simgap.sim2real.diagnose` result names.
+    """The effect objects a :func:`simgap.sim2real.diagnose` result names (point estimates).
 
-    Parameters the effect class does not have are ignored; negative friction, mass or
-    delay estimates are clipped to 0 (the effects accept no negative values).
+    Parameters the effect class does not have are ignored; negative friction, mass, delay
+    (and other non-negative) estimates are clipped to 0
+    (:func:`~simgap.models.effects.ranges.ranges_from_diagnosis`).
 
     Args:
         result: the CONTRACTS section 6 object (``effect``, ``location``, ``parameters``;
@@ -152,24 +154,8 @@ def effects_from_diagnosis(result: Mapping[str, Any], robot: Robot,
         ValueError: for an effect name the registry does not know, or a bad location.
 
     """
-    entries: list[Mapping[str, Any]] = [result]
-    if two_effect and "two_effect" in result:
-        entries = list(result["two_effect"]["effects"])
-    out = []
-    for entry in entries:
-        name = entry.get("effect")
-        if name in ("none", "unexplained"):  # nothing the vocabulary can put in a model
-            continue
-        if name not in EFFECTS:
-            raise ValueError(f"diagnosis names unknown effect {name!r}; known: {sorted(EFFECTS)}")
-        cls = EFFECTS[name]
-        fields = {f.name for f in dataclasses.fields(cls)} - {"location"}
-        params = {k: float(v) for k, v in dict(entry.get("parameters") or {}).items()
-                  if k in fields and v is not None}
-        if name in ("joint_friction", "payload", "actuator_delay"):
-            params = {k: max(v, 0.0) for k, v in params.items()}
-        out.append(make_effect(cls(location=str(entry.get("location")), **params), robot))
-    return tuple(out)
+    return tuple(make_effect(r.spec, robot)
+                 for r in ranges_from_diagnosis(result, robot, two_effect))
 
 
 def correction(robot: Robot, effects: Sequence[str | Effect]) -> ModelCorrection:

@@ -289,7 +289,8 @@ def _write(rows: list[dict[str, Any]], out: Path, cases: int, seed: int,
     return summary
 
 
-def run_check(cases: int, seed: int, out: Path, seconds: float = 20.0, workers: int = 1) -> str:
+def run_check(cases: int, seed: int, out: Path, seconds: float = 20.0, workers: int = 1,
+              backend: str | None = None, address: str | None = None) -> str:
     """Run ``cases`` blinded cases; writes ``out/check.csv`` and ``out/check.md``.
 
     Cases already in ``out/check.csv`` (same seed and duration) are kept and skipped; both
@@ -301,7 +302,7 @@ def run_check(cases: int, seed: int, out: Path, seconds: float = 20.0, workers: 
     rows = read_rows(out / "check.csv", seed=seed, seconds=seconds)
     return run_cases(rows, cases, partial(run_case, seed=seed, seconds=seconds),
                      partial(_write, out=out, cases=cases, seed=seed, seconds=seconds),
-                     workers, "sim2real check")
+                     workers, "sim2real check", backend, address)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -314,5 +315,5 @@ def _run(args: argparse.Namespace) -> int:
     if args.cases < 1:
         raise ValueError(f"--cases must be >= 1, got {args.cases}")
     print(run_check(args.cases, args.seed, case_folder(args, FOLDER), seconds=args.seconds,
-                    workers=args.workers))
+                    workers=args.workers, backend=args.backend, address=args.address))
     return 0

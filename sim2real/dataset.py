@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from simgap.files import write_text
+
 REQUIRED = ("robot", "t", "q", "qd", "u")
 OPTIONAL = ("ee", "q_link", "meta")
 #: Relative tolerance on the spread of ``diff(t)`` for a "uniform" time axis.
@@ -236,14 +238,4 @@ def save(d: Dataset, path: str | os.PathLike[str]) -> Path:
 
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
     """Write ``text`` to ``path`` atomically (temporary file in the same folder, then rename)."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return p
+    return write_text(path, text)

@@ -4,17 +4,16 @@ from __future__ import annotations
 
 import argparse
 import csv
-import io
+import sys
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor
-from contextlib import nullcontext
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
-from simgap.sim2real.dataset import write_text_atomic
+from simgap.backends import BACKENDS, imap_unordered
+from simgap.files import write_csv
 
 
 def typed(value: str) -> Any:
@@ -33,12 +32,7 @@ def typed(value: str) -> Any:
 
 def write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
     """Write ``rows`` as CSV atomically (columns: every key seen, in first-seen order)."""
-    buf = io.StringIO()
-    fields = list(dict.fromkeys(k for r in rows for k in r))
-    writer = csv.DictWriter(buf, fieldnames=fields, restval="")
-    writer.writeheader()
-    writer.writerows(rows)
-    write_text_atomic(path, buf.getvalue())
+    write_csv(path, rows)
 
 
 def read_rows(path: Path, **match: Any) -> list[dict[str, Any]]:
@@ -64,24 +58,32 @@ def share(rows: Iterable[dict[str, Any]], key: str) -> float | None:
 
 def run_cases(rows: list[dict[str, Any]], cases: int, case_fn: Callable[[int], dict[str, Any]],
               write: Callable[[list[dict[str, Any]]], str], workers: int = 1,
-              desc: str = "cases") -> str:
+              desc: str = "cases", backend: str | None = None,
+              address: str | None = None) -> str:
     """Run the cases ``0 .. cases - 1`` that ``rows`` lacks, resumably, with a progress bar.
 
-    ``case_fn(index)`` gives a case's row (a picklable callable where ``workers > 1``:
-    the cases then run in that many processes, in any order, with the same rows); after
-    each, ``rows`` is sorted by ``case`` and ``write(rows)`` saves them and returns the
-    summary, which this returns (also when nothing was left to run).
+    ``case_fn(index)`` gives a case's row (a picklable callable off the ``serial``
+    backend: the cases then run in ``workers`` processes, or as Ray tasks, in any order,
+    with the same rows); after each, ``rows`` is sorted by ``case`` and ``write(rows)``
+    saves them and returns the summary, which this returns (also when nothing was left to
+    run). ``backend``: :data:`simgap.backends.BACKENDS` (default ``process`` when
+    ``workers > 1``, else ``serial``). A case that raises is reported and left out, so the
+    next run retries it; the others go on.
     """
     have = {r["case"] for r in rows}
     todo = [k for k in range(cases) if k not in have]
+    backend = backend or ("process" if workers > 1 else "serial")
     summary = ""
-    with ProcessPoolExecutor(workers) if workers > 1 else nullcontext() as pool:
-        results = pool.map(case_fn, todo) if pool is not None else map(case_fn, todo)
-        for row in tqdm(results, total=len(todo), desc=desc, leave=False):
-            rows.append(row)
-            rows.sort(key=lambda r: r["case"])
-            summary = write(rows)
-    if rows and not todo:
+    results = imap_unordered(case_fn, todo, backend, workers, address)
+    for case, row, error in tqdm(results, total=len(todo), desc=desc, leave=False):
+        if error is not None:
+            tqdm.write(f"{desc}: case {case} failed ({error}); rerun to retry it",
+                       file=sys.stderr)
+            continue
+        rows.append(row)
+        rows.sort(key=lambda r: r["case"])
+        summary = write(rows)
+    if rows and not summary:
         summary = write(rows)
     return summary
 
@@ -97,6 +99,9 @@ def add_case_arguments(p: argparse.ArgumentParser, folder: str, cases: int, test
     p.add_argument("--out", type=Path, default=None,
                    help=f"output folder (default {folder}/seed<SEED>)")
     p.add_argument("--workers", type=int, default=1, help="cases run in parallel processes")
+    p.add_argument("--backend", default=None, choices=BACKENDS,
+                   help="where the cases run (default: process with --workers > 1, else serial)")
+    p.add_argument("--address", default=None, help="Ray cluster address for --backend ray")
 
 
 def case_folder(args: argparse.Namespace, folder: str) -> Path:

@@ -227,3 +227,43 @@ def test_gym_vec_env_reports_time_outs_and_resets_itself() -> None:
         assert torch.equal(extras["time_outs"], dones.bool())
     assert torch.isfinite(obs["policy"]).all() and rew.shape == (2,)
     venv.close()
+
+
+def test_gym_vec_env_batched_equals_sync() -> None:
+    """rsl-rl over the batched env sees what it sees over SyncVectorEnv, resets included."""
+    rslrl = pytest.importorskip("simgap.baselines.rslrl")
+    import torch
+
+    kw = {"max_episode_steps": 3}
+    fast = rslrl.GymVecEnv(ENV_ID, 4, seed=5, env_kwargs=kw)
+    slow = rslrl.GymVecEnv(ENV_ID, 4, seed=5, env_kwargs=kw, batched=False)
+    assert fast.batched and not slow.batched
+    torch.manual_seed(0)
+    np.testing.assert_allclose(fast.get_observations()["policy"], slow.get_observations()["policy"])
+    for k in range(7):
+        a = torch.rand(4, 6) * 2 - 1
+        o1, r1, d1, e1 = fast.step(a)
+        o2, r2, d2, e2 = slow.step(a)
+        np.testing.assert_allclose(o1["policy"], o2["policy"], atol=1e-6)  # float32 obs
+        np.testing.assert_allclose(r1, r2, atol=1e-6)
+        assert torch.equal(d1, d2) and torch.equal(e1["time_outs"], e2["time_outs"])
+        assert bool(d1.all()) == (k % 3 == 2)
+        if d1.any():
+            assert torch.equal(e1["log"]["Episode/success_rate"], e2["log"]["Episode/success_rate"])
+    with pytest.raises(ValueError, match="no batched"):
+        rslrl.GymVecEnv("Pendulum-v1", 2, seed=0, env_kwargs={}, batched=True)
+    fast.close()
+    slow.close()
+
+
+def test_train_speed_benchmark_writes_its_ratio(tmp_path: Path) -> None:
+    """The rsl-rl vs SB3 throughput script (tiny budget): rows per algo and the ratio."""
+    pytest.importorskip("rsl_rl")
+    from simgap.baselines import train_speed
+
+    assert train_speed.main(["--steps", "100", "--reps", "1", "--out", str(tmp_path)]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "train_speed.csv")))
+    assert {r["algo"] for r in rows} == {"ppo", "rslrl_ppo"}
+    assert all(int(r["steps"]) % 4096 == 0 and float(r["steps_per_s"]) > 0 for r in rows)
+    result = json.loads((tmp_path / "train_speed.json").read_text())["results"]
+    assert result[ENV_ID]["ratio_rslrl_vs_sb3"] > 0

@@ -112,3 +112,34 @@ def test_bad_contact_parameters_raise(robot, kwargs, match):
     """Out-of-range parameters or an unknown body raise ValueError naming the problem."""
     with pytest.raises(ValueError, match=match):
         Plant(robot, [Contact(**kwargs)])
+
+
+def _hold_rollout(env_id: str, contact, seed: int, steps: int = 150) -> np.ndarray:
+    """Body positions over ``steps`` steps of a gravity-holding open-loop controller."""
+    import gymnasium as gym
+
+    import simgap  # noqa: F401
+
+    env = gym.make(env_id, contact=contact, max_episode_steps=10 * steps)
+    base = env.unwrapped
+    env.reset(seed=seed)
+    d, idx = base.data, base.plant.qvel_idx
+    effort = np.asarray(base.robot.effort, float)
+    out = []
+    for _ in range(steps):
+        a = np.zeros(env.action_space.shape)
+        if effort.size == idx.size:  # chain robots: hold the start against gravity
+            a = np.clip(d.qfrc_bias[idx] / effort, -1, 1)
+        env.step(a)
+        out.append(d.xpos[1:].copy())
+    env.close()
+    return np.array(out)
+
+
+@pytest.mark.parametrize("env_id", ["simgap/Arm6Reach-v0", "simgap/CraneAssembly-v0",
+                                    "simgap/OmniDualArmCarry-v0"])
+def test_default_pushes_visibly_disturb_every_env(env_id):
+    """contact=True moves some body by more than 5 cm within 150 steps (seeds 0-4)."""
+    devs = [np.abs(_hold_rollout(env_id, None, s) - _hold_rollout(env_id, True, s)).max()
+            for s in range(5)]
+    assert max(devs) > 0.05, devs

@@ -176,7 +176,7 @@ def test_sync_and_async_vector_envs_of_the_single_env(mode):
 
 def test_perf_benchmarks_return_complete_rows():
     """The perf helpers measure our env against Pusher-v5 and batched against sync (smoke)."""
-    from simgap.perf import bench_step_overhead, bench_vector
+    from simgap.envs.bench import bench_step_overhead, bench_vector
 
     step = bench_step_overhead([REACH], reps=1, steps=5, progress=False)
     assert [r["env_id"] for r in step] == [REACH, "Pusher-v5"]
@@ -185,3 +185,19 @@ def test_perf_benchmarks_return_complete_rows():
     vec = bench_vector([REACH], num_envs=2, reps=1, steps=2, progress=False)
     assert [r["mode"] for r in vec] == ["batched", "batched_1thread", "sync"]
     assert vec[1]["nthread"] == 1 and all(r["steps_per_s"] > 0 for r in vec)
+
+
+def test_soak_run_checks_memory_nans_and_truncation(tmp_path):
+    """``simgap perf --soak`` at a toy size: its rows and checks (the real run is 1e6 steps)."""
+    from simgap.cli import main
+    from simgap.envs.soak import soak_batched, soak_single
+
+    row = soak_single("simgap/Arm6Reach-v0", "joint_friction", 300, progress=False)
+    assert row["nonfinite"] == 0 and row["unstable"] == row["unstable_truncated"]
+    assert row["episodes"] >= 1 and row["rss_warm_mb"] > 0
+    vec = soak_batched("simgap/Arm6Reach-v0", "joint_friction", 400, num_envs=4, progress=False)
+    assert vec["steps"] == 400 and vec["nonfinite"] == 0
+    assert soak_batched("simgap/OmniDualArmCarry-v0", "actuator_delay", 10) is None  # no batch
+    assert main(["perf", "--soak", "--soak-steps", "60", "--num-envs", "2", "--env",
+                 "simgap/Arm6Track-v0", "--out", str(tmp_path)]) in (0, 1)
+    assert (tmp_path / "soak.csv").is_file() and (tmp_path / "soak.json").is_file()

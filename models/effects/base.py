@@ -26,6 +26,14 @@ if TYPE_CHECKING:
     from simgap.models.robot import Robot
 
 
+class NotApplicable(ValueError):
+    """The effect does not fit this robot: a robot without that part, a location it lacks.
+
+    A ``ValueError``, so callers that only check input see one clear error; the leaderboard
+    catches it to skip a plant that a robot cannot have (``wheel_slip`` on an arm).
+    """
+
+
 class EffectRuntime:
     """Per-episode state of an effect; every hook is optional (identity by default).
 
@@ -99,7 +107,7 @@ def joint_locations(effect: Effect, robot: Robot, allow_all: bool = True) -> tup
         return robot.joint_names
     if effect.location not in robot.joint_names:
         allowed = ["all", *robot.joint_names] if allow_all else list(robot.joint_names)
-        raise ValueError(
+        raise NotApplicable(
             f"{effect.name}: unknown joint {effect.location!r} for robot {robot.name!r}; "
             f"choose one of {allowed}"
         )
@@ -154,7 +162,7 @@ def check_body(effect: Effect, robot: Robot) -> None:
     """Raise ``ValueError`` unless the effect's ``location`` is a (moving) body of ``robot``."""
     bodies = list(robot.link_names)
     if effect.location not in bodies:
-        raise ValueError(
+        raise NotApplicable(
             f"{effect.name}: unknown body {effect.location!r} for robot {robot.name!r}; "
             f"choose one of {bodies}"
         )

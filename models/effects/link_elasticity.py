@@ -39,7 +39,7 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
 
-from simgap.models.effects.base import Effect
+from simgap.models.effects.base import Effect, NotApplicable
 
 if TYPE_CHECKING:
     from simgap.models.crane.params import CraneParams
@@ -73,7 +73,7 @@ class LinkElasticity(Effect):
         """Check the robot is the crane, the location its last link, and the parameters."""
         super().validate(robot)
         if robot.name != "crane":
-            raise ValueError(
+            raise NotApplicable(
                 f"{self.name}: not available for {robot.name} yet; only the crane's last link "
                 f"({ELASTIC_LINK!r}) can be made a flexible beam"
             )

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, ClassVar
 
 import mujoco
 
-from simgap.models.effects.base import Effect
+from simgap.models.effects.base import Effect, NotApplicable
 
 if TYPE_CHECKING:
     from simgap.models.robot import RobotBase
@@ -51,7 +51,7 @@ class WheelSlip(Effect):
         """The robot must have omni wheels, the location be one, the slip in [0, 1)."""
         super().validate(robot)
         if robot.name != "omni_dual_arm":
-            raise ValueError(f"{self.name}: only the omni_dual_arm robot has omni wheels, "
+            raise NotApplicable(f"{self.name}: only the omni_dual_arm robot has omni wheels, "
                              f"not {robot.name!r}")
         if self.location not in (*WHEELS, "all"):
             raise ValueError(f"{self.name}: location must be one of {[*WHEELS, 'all']}, "

@@ -18,7 +18,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from simgap.models.mjcf import ROBOT_CONAFFINITY, ROBOT_CONTYPE
+from simgap.models.mjcf import ROBOT_CONAFFINITY, ROBOT_CONTYPE, add_scene
 from simgap.models.omni_dual_arm.kinematics import ARM_DOF, Geometry, dh_frames, mount
 from simgap.models.omni_dual_arm.params import OmniDualArmParams
 
@@ -125,13 +125,7 @@ def build_spec(p: OmniDualArmParams, geo: Geometry) -> mujoco.MjSpec:
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.compiler.degree = False
     spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-    spec.visual.global_.offwidth = 640
-    spec.visual.global_.offheight = 480
-    world = spec.worldbody
-    world.add_light(name="sun", pos=[0, 0, 4], dir=[0, 0, -1],
-                    type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
-    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[6, 6, 0.05],
-                   rgba=[0.85, 0.85, 0.85, 1], contype=0, conaffinity=0)
+    add_scene(spec, 6.0)
     trunk = _add_platform(spec, p, geo)
     for side in ("left", "right"):
         _add_arm(trunk, p, side)

@@ -302,7 +302,8 @@ def _write(rows: list[dict[str, Any]], out: Path, cases: int, seed: int, seconds
 
 
 def run_independent(cases: int, seed: int, out: Path, seconds: float = 20.0,
-                    workers: int = 1, cache: Path | None = None) -> str:
+                    workers: int = 1, cache: Path | None = None, backend: str | None = None,
+                    address: str | None = None) -> str:
     """Run ``cases`` cases into ``out`` (resumable); returns the summary.
 
     Args:
@@ -312,6 +313,9 @@ def run_independent(cases: int, seed: int, out: Path, seconds: float = 20.0,
         seconds: duration of each run, s.
         workers: parallel processes (each case depends only on its index and ``seed``).
         cache: keep the simulated runs and yardsticks here and reuse them.
+        backend: ``serial``, ``process`` or ``ray`` (:mod:`simgap.backends`; default
+            ``process`` with ``workers > 1``).
+        address: the Ray cluster for ``backend="ray"``.
 
     """
     if cases < 1:
@@ -322,7 +326,7 @@ def run_independent(cases: int, seed: int, out: Path, seconds: float = 20.0,
     return run_cases(rows, cases,
                      partial(run_case, seed=seed, seconds=seconds, out_dir=out, cache=cache),
                      partial(_write, out=out, cases=cases, seed=seed, seconds=seconds),
-                     workers, "sim2real independent")
+                     workers, "sim2real independent", backend, address)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -336,6 +340,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _run(args: argparse.Namespace) -> int:
     print(run_independent(args.cases, args.seed, case_folder(args, FOLDER),
                           seconds=args.seconds,
-                          workers=args.workers, cache=args.data_cache))
+                          workers=args.workers, cache=args.data_cache,
+                          backend=args.backend, address=args.address))
     return 0
 

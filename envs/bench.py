@@ -21,7 +21,6 @@ Results land in ``<out>/env_step.csv``, ``<out>/vector.csv`` and
 from __future__ import annotations
 
 import argparse
-import csv
 import datetime
 import json
 import os
@@ -36,6 +35,8 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 from tqdm import tqdm
+
+from simgap.files import write_csv, write_json
 
 #: The reference env of the overhead benchmark.
 REFERENCE_ENV = "Pusher-v5"
@@ -284,14 +285,10 @@ def machine_info() -> dict[str, Any]:
 
 
 def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    """Write ``rows`` (dicts with the same keys) as CSV."""
-    if not rows:
-        return
-    with path.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        for row in rows:
-            w.writerow({k: f"{v:.6g}" if isinstance(v, float) else v for k, v in row.items()})
+    """Write ``rows`` (dicts with the same keys) as CSV, floats to 6 digits."""
+    if rows:
+        write_csv(path, [{k: f"{v:.6g}" if isinstance(v, float) else v for k, v in row.items()}
+                         for row in rows])
 
 
 def _markdown(info: dict[str, Any], step: list[dict], vec: list[dict], mpc: Any) -> str:
@@ -334,6 +331,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("no simgap envs are registered; nothing to benchmark")
     quick = args.quick
     info = machine_info()
+    if args.soak:
+        return _run_soak(args, out, info)
     step_rows: list[dict[str, Any]] = []
     vec_rows: list[dict[str, Any]] = []
     mpc_result: Any = None
@@ -366,6 +365,25 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_soak(args: argparse.Namespace, out: Path, info: dict[str, Any]) -> int:
+    """``simgap perf --soak``: see :mod:`simgap.envs.soak`."""
+    from simgap.envs.soak import soak
+
+    rows = soak(args.soak_steps, args.env, num_envs=args.num_envs,
+                max_seconds=args.soak_seconds)
+    write_csv(out / "soak.csv", rows)
+    info.update({"command": "simgap perf " + " ".join(sys.argv[2:]), "soak": rows})
+    write_json(out / "soak.json", info)
+    for r in rows:
+        print(f"{r['env']:>28} {r['mode']:>12}: {r['steps']} steps, {r['steps_per_s']:.0f}/s, "
+              f"RSS {r['rss_warm_mb']:.0f} -> {r['rss_max_mb']:.0f} MB "
+              f"({100 * r['rss_growth']:+.1f} %), nonfinite {r['nonfinite']}, unstable "
+              f"{r['unstable']} (truncated {r['unstable_truncated']}): "
+              f"{'pass' if r['passed'] else 'FAIL'}")
+    print(f"wrote {out}/soak.csv, soak.json")
+    return 0 if all(r["passed"] for r in rows) else 1
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``perf`` subcommand."""
     p = subparsers.add_parser(
@@ -380,4 +398,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--reps", type=int, default=30, help="repetitions of the overhead benchmark")
     p.add_argument("--seed", type=int, default=0, help="seed of resets and actions")
     p.add_argument("--quick", action="store_true", help="a few repetitions only (smoke test)")
+    p.add_argument("--soak", action="store_true",
+                   help="the soak run instead: --soak-steps steps per env, single and batched")
+    p.add_argument("--soak-steps", type=int, default=1_000_000, help="env steps per soak run")
+    p.add_argument("--soak-seconds", type=float, default=None,
+                   help="cap on each soak run's wall time, s (the rows say the steps made)")
     p.set_defaults(func=run)
