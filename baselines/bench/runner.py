@@ -1,10 +1,10 @@
-"""Run the leaderboard's jobs, resumably, on a backend (in this process, or on Ray).
+"""Run the leaderboard's jobs, resumably, on a backend (here, local processes, or Ray).
 
 :func:`run_bench` skips every cell with a final record, runs the remaining jobs (each
 trains or builds its policy once, then evaluates it on its missing plants) and writes
 each record as it arrives, so an interrupted run loses at most the cells in flight. A
-cell that raises is recorded as ``error`` (with the traceback's last line) and the rest go
-on; the next run retries it. ``backend="ray"`` sends each job to a Ray cluster
+cell that raises is recorded as ``error`` (the exception and where it was raised) and the
+rest go on; the next run retries it. ``backend="ray"`` sends each job to a Ray cluster
 (``ray.init(address=...)``; ``None`` starts a local one): the workers return their records
 and this process writes them, so the cluster needs no shared results folder (the RL runs
 are written under ``work`` on whichever machine trains them); ``backend="process"`` runs
