@@ -3,8 +3,13 @@
   <option integrator="implicitfast">
     <flag contact="disable" />
   </option>
+  <asset>
+    <texture type="skybox" colorspace="auto" name="sky" builtin="gradient" rgb1="0.55 0.7 0.9" rgb2="0.95 0.97 1" width="64" height="384" />
+    <texture type="2d" colorspace="auto" name="grid" builtin="checker" rgb1="0.82 0.82 0.8" rgb2="0.7 0.7 0.68" width="64" height="64" />
+    <material name="floor" texture="grid" texrepeat="3 3" />
+  </asset>
   <worldbody>
-    <geom name="floor" size="3.0 3.0 0.05" type="plane" contype="0" conaffinity="0" rgba="0.85 0.85 0.85 1" />
+    <geom name="floor" size="3.0 3.0 0.05" type="plane" contype="0" conaffinity="0" material="floor" />
     <geom name="world_to_link1" size="0.10071067811865475 0.15" pos="0.0 0.0 0.15" quat="6.123233995736766e-17 1.0 0.0 0.0" type="capsule" conaffinity="0" group="1" rgba="0.3 0.45 0.7 1" mass="0" />
     <light name="sun" pos="0 0 4" type="directional" />
     <body name="link1" pos="0.0 0.0 0.3" quat="0.7071067811865476 -0.7071067811865475 0.0 0.0">
