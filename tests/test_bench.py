@@ -227,3 +227,10 @@ def test_rl_identified_trains_on_what_the_diagnosis_names(tmp_path):
     lo, hi = (float(x) for x in rec["identified"].split("mass in [")[1].rstrip("]").split(","))
     assert lo < 5.0 < hi
     assert list((tmp_path / "work").rglob("identified-payload_ee_mass=5/model.pt"))
+
+
+def test_a_plant_no_env_can_have_is_named(tmp_path):
+    with pytest.warns(UserWarning, match="'joint_friction:q9' fits none of the envs"):
+        counts = run_bench(_tiny(plants=("nominal", "joint_friction:q9")), tmp_path,
+                           tmp_path / "w", progress=False)
+    assert counts["ok"] == 1

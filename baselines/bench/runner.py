@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import time
 import traceback
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -111,7 +112,15 @@ def run_job(job: Job, plants: list[str], work: Path,
 
 
 def pending(spec: BenchSpec, store: Store) -> list[tuple[Job, list[str]]]:
-    """Every job with the plants it still lacks (those its robot can have)."""
+    """Every job with the plants it still lacks (those its robot can have).
+
+    A plant that no env of the run can have (``wheel_slip`` without the omni robot, or a
+    misspelt location) is skipped with a warning naming it.
+    """
+    for plant in dict.fromkeys(p for e in spec.envs for p in spec.plants_of(e)):
+        if not any(applies(e, plant) for e in spec.envs if plant in spec.plants_of(e)):
+            warnings.warn(f"plant {plant!r} fits none of the envs {list(spec.envs)}; skipped",
+                          stacklevel=2)
     todo = []
     for job in spec.jobs():
         plants = [p for p in spec.plants_of(job.env)
