@@ -20,8 +20,6 @@ from simgap import files
 #: Algorithms of ``simgap train``.
 ALGO_CHOICES = ("ppo", "sac", "rslrl_ppo")
 
-#: Last-step info keys that measure the final error, in order of preference (m).
-ERROR_KEYS = ("final_dist", "dist", "mean_track_error", "track_error")
 
 
 def rl_module(name: str = "sb3") -> ModuleType:
@@ -141,6 +139,8 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, float]:
         "return_mean": float(returns.mean()),
         "return_std": float(returns.std()),
     }
+    from simgap.baselines.evaluate import ERROR_KEYS
+
     for key in ERROR_KEYS:
         if all(key in r for r in rows):
             out[f"{key}_mean"] = float(np.mean([r[key] for r in rows]))

@@ -12,6 +12,10 @@ from tqdm import tqdm
 
 from simgap.baselines.policy import Policy
 
+#: Last-step ``info`` keys that measure an episode's final error, m, in order of preference:
+#: ``dist`` (Reach, Crane, Omni: end effector or box to the goal), then Track's errors.
+ERROR_KEYS = ("dist", "mean_track_error", "track_error")
+
 
 class Meter(Protocol):
     """Per-episode measurements beside the return: built once per env, read each step."""

@@ -11,9 +11,6 @@ import numpy as np
 
 from simgap.mpc.solvers import SOLVERS
 
-#: Last-step info keys that measure the final error, in order of preference (m).
-_ERROR_KEYS = ("dist", "mean_track_error", "track_error")
-
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``mpc`` to the ``simgap`` parser."""
@@ -45,7 +42,7 @@ def cmd_mpc(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     import simgap  # noqa: F401  (registers the envs)
-    from simgap.baselines.evaluate import run_episodes
+    from simgap.baselines.evaluate import ERROR_KEYS, run_episodes
     from simgap.mpc.factory import MPCSettings, make_mpc, resolved
 
     if args.episodes < 1:
@@ -70,7 +67,7 @@ def cmd_mpc(args: argparse.Namespace) -> int:
     rows = run_episodes(args.env, make, args.episodes, args.seed, env_kwargs=env_kwargs,
                         progress=not args.no_progress)
     times = np.asarray(made[0].times_s) * 1e3
-    err_key = next((k for k in _ERROR_KEYS if k in rows[0]), None)
+    err_key = next((k for k in ERROR_KEYS if k in rows[0]), None)
     success = np.mean([r["success"] for r in rows])
     ocp = made[0].ocp.config
     print(f"{args.env}  solver={args.solver}  N={ocp.horizon}  interval={ocp.interval} s  "

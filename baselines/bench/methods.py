@@ -35,9 +35,7 @@ from simgap.baselines.bench.spec import TRAINED, Job
 from simgap.baselines.bench.store import safe_name as _safe
 from simgap.baselines.policy import Policy, RandomPolicy
 from simgap.baselines.runs import atomic_write_text
-
-#: Encoder noise of ``mpc_identified``'s recorded runs (rad or m, rad/s or m/s).
-NOISE_Q, NOISE_QD = 1e-4, 1e-3
+from simgap.sim2real.check import NOISE_Q, NOISE_QD  # the recorded runs' encoder noise
 
 
 class Unsupported(ValueError):
@@ -195,13 +193,10 @@ def policy_maker(job: Job, plant: str, root: Path, trained: dict[str, Any] | Non
         from simgap.sim2real.diagnose import nominal_robot
 
         effects = identified_effects(job, plant, root)
-        env = gym.make(job.env)
         try:
-            correction(nominal_robot(env.unwrapped.robot.name), effects)
+            correction(nominal_robot(_robot_of(job.env)[1]), effects)
         except ValueError as err:  # an identified effect the MPC's model cannot carry
             raise Unsupported(str(err)) from None
-        finally:
-            env.close()
         return (lambda env: make_mpc(env, effects=effects),
                 {"identified": " + ".join(to_spec(e) for e in effects) or "none"})
     if job.method == "rl_identified":

@@ -17,8 +17,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-#: Last-step info keys that measure the final error, in order of preference (m).
-ERROR_KEYS = ("mean_track_error", "dist")
+from simgap.baselines.evaluate import ERROR_KEYS
 
 
 class EpisodeMeter:

@@ -184,7 +184,7 @@ def plot(spec: BenchSpec, records: Sequence[dict[str, Any]], folder: Path) -> li
     axes_of = {"wind": "mean wind speed, m/s", "push": "push force / env default"}
     levels: dict[str, dict[str, float]] = defaultdict(dict)
     for plant in [*dict.fromkeys(p for e in spec.envs for p in spec.plants_of(e)), "nominal"]:
-        ax_level = robustness_axis(plant) or None
+        ax_level = robustness_axis(plant)
         if ax_level is not None:
             levels[ax_level[0]][plant] = ax_level[1]
     if not levels:
