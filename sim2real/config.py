@@ -153,6 +153,16 @@ class DiagnosisConfig:
     #: named no play more and doubled the crane's CPU (``results/sim2real/README.md``).
     play_everywhere: bool = False
     motor_joints: int = 1
+    #: Transmissions seen through ``ee`` (:mod:`simgap.sim2real.ee_side`): at most this many
+    #: candidates; ``sign(u)`` smoothed over this share of the torque's s.d. (a convention,
+    #: the play's switch sharper than the closed loop's torque changes); the stiffness (or
+    #: width) grid about the regression's value and the damping ratios replayed (a
+    #: geometric grid spanning the regression's typical error, a factor of two, and
+    #: lightly to critically damped transmissions).
+    ee_transmissions: int = 2
+    ee_sign_width: float = 0.05
+    ee_stiffness_factors: tuple[float, ...] = (0.5, 0.7, 1.0, 1.4, 2.0)
+    elastic_zetas_ee: tuple[float, ...] = (0.03, 0.1, 0.3, 1.0)
 
     # --- motor-side fits (backlash, joint elasticity; simgap.sim2real.motor_side) --------
     #: Observer pull onto the measured motor state per sample (share of the difference).

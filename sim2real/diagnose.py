@@ -14,7 +14,9 @@ The pipeline, each stage a function with one data type in and one out:
 4. :func:`fit_candidates` (``Run, list[Screened] -> list[Fit]``): the screening's shortlist
    plus the simulation-domain candidates where the residual points to them: the motor-side
    transmissions (backlash, joint elasticity; from a link-side encoder where the run has
-   one) at the joints the best residual-domain candidate leaves loudest, the flexible boom.
+   one) at the joints the best residual-domain candidate leaves loudest; with a measured
+   ``ee``, the transmissions whose link lag the kinematic residual shows (:mod:`.ee_side`);
+   the flexible boom.
 5. :func:`score_candidates` (``Run, fits -> list[Scored]``): each replayed open loop on the
    validation windows; one score (:func:`.scoring.score`); supported when its tolerance
    test passes and a replay, residual or kinematic test passes at ``cfg.alpha`` (divided
@@ -22,7 +24,9 @@ The pipeline, each stage a function with one data type in and one out:
 6. :func:`select` (``Run, list[Scored] -> Choice``): the best supported candidate, or
    ``none``; the generic residual model (:mod:`.generic`) is scored the same way, and when
    the vocabulary explains less than ``cfg.explained_share`` of what it explains, the
-   answer is ``unexplained`` (with the best candidate it rejected).
+   answer is ``unexplained`` (with the best candidate it rejected). A candidate with more
+   parameters than a supported simpler one must beat it on the validation windows' replay
+   or, with ``ee``, on their kinematic residual (:func:`parsimonious`).
 7. :func:`add_second_effect` (``Run, Choice -> Choice``): forward selection of a second
    effect on top of the first, with the same tests on what the first leaves.
 8. :func:`report` (``Run, Choice, where -> dict``): the CONTRACTS section 6 object, its
@@ -43,7 +47,7 @@ from threadpoolctl import threadpool_limits
 from simgap.models import load_robot
 from simgap.models.effects.base import Effect
 from simgap.models.robot import Robot
-from simgap.sim2real import elastic, link_side, registry
+from simgap.sim2real import ee_side, elastic, link_side, registry
 from simgap.sim2real.candidates import Candidate, Fit
 from simgap.sim2real.config import DiagnosisConfig
 from simgap.sim2real.dataset import Dataset
@@ -366,6 +370,9 @@ def _transmissions(run: Run, joints: list[str], base: Hypothesis | None = None) 
 def fit_candidates(run: Run, screened: list[Screened]) -> tuple[list[Fit], dict[str, Any]]:
     """Stage 4: the shortlist of residual fits and the simulation-domain fits.
 
+    The transmissions seen through ``ee`` (:mod:`.ee_side`) come with a kinematic test
+    each, appended to ``screened`` (whose size is the level's divisor).
+
     Returns:
         ``(fits, log)``: the fits to replay and what was tried where (for the JSON).
 
@@ -382,10 +389,16 @@ def fit_candidates(run: Run, screened: list[Screened]) -> tuple[list[Fit], dict[
     else:
         joints = motor_joints(run, run.null_resid, run.null_val)
     fits = [s.fit for s in short] + _transmissions(run, joints)
+    seen, deflections = ee_side.ee_fits(sig, exclude=set(link_side.link_joints(sig)))
+    fits += [f for f, _ in seen]
+    # their kinematic tests join the screening's family (the level divides by it)
+    screened += [Screened(f, ResidualTest(0.0, 0.0, 1.0, 0.0), 0.0, kin) for f, kin in seen]
     for cand in registry.model("link_elasticity").locations(sig):
         fits.append(registry.fit_candidate(sig, cand))
     return fits, {"motor_side_joints": joints,
                   "link_encoders": link_side.link_joints(sig),
+                  "ee_deflections": deflections.as_dict() if deflections else None,
+                  "ee_transmissions": [f.key for f, _ in seen],
                   "shortlist": [s.fit.key for s in short]}
 
 
@@ -461,8 +474,9 @@ def _score_one(run: Run, f: Fit, ref: np.ndarray, screened: Screened | None,
         return kept
     err = (validation_errors(run, f) if hyp is None
            else metric_errors(sig, hyp, run.val, run.horizon))
-    if f.hypothesis.hidden is not None and f.mode != "link_encoder":  # (a measured link
-        if f.mode == "preroll":                                          # is no estimate)
+    # a measured link (or one the window's first row puts) has not seen the run's past
+    if f.hypothesis.hidden is not None and f.mode not in ("link_encoder", "ee_deflection"):
+        if f.mode == "preroll":
             short = disturbance_reference(run, base, round(run.cfg.preroll_s / sig.dt))
             ref = short if gap(short) < gap(ref) else ref
         else:
@@ -531,20 +545,37 @@ def _generic_where(run: Run, g: Any, base: np.ndarray | None) -> dict[str, Any]:
                              for n, e in zip(names, energy, strict=True)}}
 
 
+def _kinematic_left(run: Run, f: Fit) -> np.ndarray | None:
+    """The low-passed kinematic residual ``f`` leaves (T, 3), or ``None`` without ``ee``."""
+    sig = run.sig
+    if not sig.has_ee:
+        return None
+    return kinematic_rows(sig, f.hypothesis.bias, f.ee_shift)
+
+
 def parsimonious(run: Run, supported: list[Scored]) -> Scored | None:
     """The best-scored supported candidate, or a simpler one it does not beat significantly.
 
     Among the candidates with fewer fitted parameters than the best, the best-scored one
     is taken when the best does not replay the validation windows better than it at
-    ``cfg.alpha`` (two explanations the data cannot tell apart: the simpler one).
+    ``cfg.alpha`` (two explanations the data cannot tell apart: the simpler one). With a
+    measured ``ee``, the best is also kept when its kinematic residual on the validation
+    rows is smaller than the simpler one's; the two tests then share ``cfg.alpha``.
     """
     if not supported:
         return None
+    sig = run.sig
     best = supported[0]
     simpler = [s for s in supported[1:] if s.fit.n_params < best.fit.n_params]
+    kin_best = _kinematic_left(run, best.fit)
+    level = run.cfg.alpha / (2 if kin_best is not None else 1)
     for s in sorted(simpler, key=lambda s: s.score):
-        if replay_test(run.sig, best.errors, s.errors, run.val, run.sig.val).p >= run.cfg.alpha:
-            return s
+        if replay_test(sig, best.errors, s.errors, run.val, sig.val).p < level:
+            continue
+        if kin_best is not None and kinematic_test(
+                sig, _kinematic_left(run, s.fit), kin_best, sig.val).p < level:
+            continue
+        return s
     return best
 
 
