@@ -123,38 +123,71 @@ class PadContacts:
         self.pads = (model.geom("pad_left").id, model.geom("pad_right").id)
         self.tools = (model.body("ee_left").id, model.body("ee_right").id)
         self._force = np.zeros(6)
+        self._out = np.zeros(12)
 
     def read(self) -> tuple[np.ndarray, bool, bool]:
         """``(pads (12,), held, on_floor)`` of the current contacts.
 
         ``pads``: the box's force and torque on each palm in its tool frame (N, N m about
         the tool origin); ``held``: both palms touched; ``on_floor``: the floor touched.
+        In Python floats on purpose: it runs every step over a handful of contacts, where
+        NumPy's per-call cost on 3-vectors would dominate.
         """
         d = self.data
-        out = np.zeros(12)
+        n = d.ncon
+        acc = [[0.0] * 6, [0.0] * 6]  # per pad: world force and world moment about 0
         touched = [False, False]
         on_floor = False
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom[0]), int(c.geom[1])
-            if self.box not in (g1, g2):
+        if n:
+            con = d.contact
+            box, floor, pads = self.box, self.floor, self.pads
+            force = self._force
+            for i, (g1, g2) in enumerate(con.geom[:n].tolist()):
+                if g1 == box:
+                    other = g2
+                elif g2 == box:
+                    other = g1
+                else:
+                    continue
+                if other == floor:
+                    on_floor = True
+                    continue
+                if other not in pads:
+                    continue
+                k = 0 if other == pads[0] else 1
+                touched[k] = True
+                mujoco.mj_contactForce(self.model, d, i, force)
+                fx, fy, fz, tx, ty, tz = force.tolist()
+                r = con.frame[i].tolist()  # rows: the contact axes in the world
+                sign = 1.0 if g2 == other else -1.0  # the force acts on geom2
+                wf = (sign * (r[0] * fx + r[3] * fy + r[6] * fz),
+                      sign * (r[1] * fx + r[4] * fy + r[7] * fz),
+                      sign * (r[2] * fx + r[5] * fy + r[8] * fz))
+                px, py, pz = con.pos[i].tolist()
+                a = acc[k]
+                a[0] += wf[0]
+                a[1] += wf[1]
+                a[2] += wf[2]
+                # moment about the world origin: torque + pos x force (shifted below)
+                a[3] += sign * (r[0] * tx + r[3] * ty + r[6] * tz) + py * wf[2] - pz * wf[1]
+                a[4] += sign * (r[1] * tx + r[4] * ty + r[7] * tz) + pz * wf[0] - px * wf[2]
+                a[5] += sign * (r[2] * tx + r[5] * ty + r[8] * tz) + px * wf[1] - py * wf[0]
+        out = self._out
+        for k in (0, 1):
+            if not touched[k]:
+                out[6 * k:6 * k + 6] = 0.0
                 continue
-            other = g2 if g1 == self.box else g1
-            if other == self.floor:
-                on_floor = True
-                continue
-            if other not in self.pads:
-                continue
-            k = self.pads.index(other)
-            touched[k] = True
-            mujoco.mj_contactForce(self.model, d, i, self._force)
-            frame = c.frame.reshape(3, 3)
-            sign = 1.0 if g2 == other else -1.0  # the force acts on geom2
-            force = sign * frame.T @ self._force[:3]
-            torque = sign * frame.T @ self._force[3:]
+            fx, fy, fz, mx, my, mz = acc[k]
             tool = self.tools[k]
-            rot = d.xmat[tool].reshape(3, 3)
-            arm = c.pos - d.xpos[tool]
-            out[6 * k:6 * k + 3] += rot.T @ force
-            out[6 * k + 3:6 * k + 6] += rot.T @ (torque + np.cross(arm, force))
-        return out, touched[0] and touched[1], on_floor
+            ox, oy, oz = d.xpos[tool].tolist()
+            # about the tool origin: M_o - o x F
+            mx, my, mz = (mx - (oy * fz - oz * fy), my - (oz * fx - ox * fz),
+                          mz - (ox * fy - oy * fx))
+            m = d.xmat[tool].tolist()  # R (row-major): tool frame = R^T world
+            out[6 * k:6 * k + 6] = (m[0] * fx + m[3] * fy + m[6] * fz,
+                                    m[1] * fx + m[4] * fy + m[7] * fz,
+                                    m[2] * fx + m[5] * fy + m[8] * fz,
+                                    m[0] * mx + m[3] * my + m[6] * mz,
+                                    m[1] * mx + m[4] * my + m[7] * mz,
+                                    m[2] * mx + m[5] * my + m[8] * mz)
+        return out.copy(), touched[0] and touched[1], on_floor

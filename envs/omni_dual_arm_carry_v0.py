@@ -117,6 +117,31 @@ class CarryTask:
         total = sum(terms[k] for k in REWARD_TERMS)
         return total, terms
 
+    def reward_one(self, dist: float, heading: float, ctrl: float, held: bool, dropped: bool,
+                   ) -> tuple[float, dict[str, float]]:
+        """:meth:`reward` of one env in Python floats (``ctrl``: the action's squared norm)."""
+        cfg = self.config
+        terms = {
+            "reward_dist": -cfg.w_dist * dist,
+            "reward_heading": -cfg.w_heading * heading,
+            "reward_ctrl": -cfg.w_ctrl * ctrl,
+            "reward_success": cfg.w_success * float(
+                dist < cfg.success_tol and heading < cfg.heading_tol and held),
+            "reward_drop": -cfg.w_drop * float(dropped),
+        }
+        return sum(terms.values()), terms
+
+
+class _Slots:
+    """The observation's slices as attributes (no dict lookups per step)."""
+
+    def __init__(self, slices: dict[str, slice]) -> None:
+        for name, sl in slices.items():
+            setattr(self, name, sl)
+        twist, goal = slices["box_twist"].start, slices["goal"].start
+        self.box_lin, self.box_ang = slice(twist, twist + 3), slice(twist + 3, twist + 6)
+        self.goal_xy, self.goal_heading = slice(goal, goal + 2), slice(goal + 2, goal + 4)
+
 
 class OmniDualArmCarryEnv(SimgapEnv):
     """Carry a box held between both hands to a goal position and heading (17 torques, 50 Hz).
@@ -289,6 +314,12 @@ class OmniDualArmCarryEnv(SimgapEnv):
         self._box_qvel = int(box.dofadr[0])
         self._box_body = self.model.body("box").id
         self._seed_bodies = np.array([self.model.body(n).id for n in robot.body_names])
+        # live views and slots for the per-step observation (see _observe)
+        self._xpos, self._xmat = self.data.xpos, self.data.xmat
+        self._box_vel = self.data.qvel[self._box_qvel:self._box_qvel + 6]
+        self._wheel_rates = self.data.actuator_velocity[:3]
+        self._cols = np.zeros((3, 4))
+        self._slots = _Slots(slices)
         self._goal = np.zeros(3)
         self._quat = np.zeros(4)
         self._hold = 0
@@ -373,40 +404,54 @@ class OmniDualArmCarryEnv(SimgapEnv):
         mujoco.mj_forward(self.model, self.data)
 
     def _observe(self, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
-        """Observation, reward terms and info of the current state."""
-        d, s = self.data, self.obs_slices
+        """Observation, reward terms and info of the current state.
+
+        Lean on purpose (it runs every step): live views of MuJoCo's arrays cached at
+        construction, the trunk-frame quantities rotated in one product, the reward in
+        Python floats.
+        """
+        s = self._slots
         obs = np.empty(self._last_obs.size)
-        pose = self.base.pose()
-        rot_c = self.base.rotation()
+        xpos, xmat = self._xpos, self._xmat
+        trunk, boxb = self.base.trunk, self._box_body
+        origin = xpos[trunk]
+        rot_c = xmat[trunk].reshape(3, 3)
+        box_rot = xmat[boxb].reshape(3, 3)
+        box_xyz = xpos[boxb]
+        heading = math.atan2(rot_c[1, 0], rot_c[0, 0])
+        vel = self._box_vel  # world linear, body angular (a live view)
+        # box position, linear and angular velocity and goal offset, all into C at once
+        cols = self._cols
+        cols[:, 0] = box_xyz - origin
+        cols[:, 1] = vel[:3]
+        cols[:, 2] = box_rot @ vel[3:]
+        cols[:2, 3] = self._goal[:2] - origin[:2]  # (row 2 stays 0)
+        in_c = rot_c.T @ cols
         q, qd = self._measure()
-        box_rot = d.xmat[self._box_body].reshape(3, 3)
-        vel = d.qvel[self._box_qvel:self._box_qvel + 6]  # world linear, body angular
-        box_heading = math.atan2(box_rot[1, 0], box_rot[0, 0])
-        rel = self._goal[2] - box_heading
         pads, held, on_floor = self.pads.read()
         push, wrench = self.base.push_force(self._seed_bodies)
-        obs[s["base_xy"]] = pose[:2]
-        obs[s["base_heading"]] = (math.cos(pose[2]), math.sin(pose[2]))
-        obs[s["base_twist"]] = self.base.twist()
-        obs[s["wheel_rates"]] = d.actuator_velocity[:3]
-        obs[s["q"]], obs[s["qd"]] = q, qd
-        obs[s["box_pos"]] = rot_c.T @ (d.xpos[self._box_body] - self.base.origin())
+        obs[s.base_xy] = origin[:2]
+        obs[s.base_heading] = (math.cos(heading), math.sin(heading))
+        obs[s.base_twist] = self.base.twist()
+        obs[s.wheel_rates] = self._wheel_rates
+        obs[s.q], obs[s.qd] = q, qd
+        obs[s.box_pos] = in_c[:, 0]
         mujoco.mju_mat2Quat(self._quat, (rot_c.T @ box_rot).ravel())
-        obs[s["box_quat"]] = self._quat
-        twist = obs[s["box_twist"]]
-        twist[:3] = rot_c.T @ vel[:3]
-        twist[3:] = rot_c.T @ (box_rot @ vel[3:])
-        goal = obs[s["goal"]]
-        goal[:2] = rot_c[:2, :2].T @ (self._goal[:2] - pose[:2])
-        goal[2:] = (math.cos(rel), math.sin(rel))
-        obs[s["pads"]], obs[s["push"]] = pads, push
-        box_xy = d.xpos[self._box_body, :2]
-        dist = math.hypot(self._goal[0] - box_xy[0], self._goal[1] - box_xy[1])
-        heading = abs(float(wrap(rel)))
-        dropped = bool(on_floor or d.xpos[self._box_body, 2] < self.config.drop_height)
+        obs[s.box_quat] = self._quat
+        obs[s.box_lin] = in_c[:, 1]
+        obs[s.box_ang] = in_c[:, 2]
+        box_heading = math.atan2(box_rot[1, 0], box_rot[0, 0])
+        rel = self._goal[2] - box_heading
+        obs[s.goal_xy] = in_c[:2, 3]
+        obs[s.goal_heading] = (math.cos(rel), math.sin(rel))
+        obs[s.pads], obs[s.push] = pads, push
+        dist = math.hypot(self._goal[0] - box_xyz[0], self._goal[1] - box_xyz[1])
+        heading_err = abs((rel + math.pi) % (2 * math.pi) - math.pi)
+        dropped = bool(on_floor or box_xyz[2] < self.config.drop_height)
         held = bool(held and not dropped)
-        reward, info = self.task.reward(dist, heading, action, held, dropped)
-        info.update(reward=float(reward), dist=dist, heading=heading, held=held,
+        reward, info = self.task.reward_one(dist, heading_err, float(action @ action), held,
+                                            dropped)
+        info.update(reward=reward, dist=dist, heading=heading_err, held=held,
                     dropped=dropped, goal=self._goal.copy(), external_wrench=wrench)
         return obs, info
 
