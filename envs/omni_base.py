@@ -67,11 +67,24 @@ class BaseState:
         p, r = self.data.xpos[self.trunk], self.data.xmat[self.trunk]
         return np.array([p[0], p[1], math.atan2(r[3], r[0])])
 
-    def twist(self) -> np.ndarray:
-        """``V_c = (v_x, v_y, w_z)`` in C: m/s and rad/s."""
-        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_BODY, self.trunk,
-                                 self._vel, 1)
-        return np.array([self._vel[3], self._vel[4], self._vel[2]])
+    def twist(self, qvel: np.ndarray, rot: np.ndarray) -> np.ndarray:
+        """``V_c = (v_x, v_y, w_z)`` in C (m/s, rad/s) of ``n`` envs: ``(n, 3)``.
+
+        From the base joints' velocities (current after a step, unlike ``cvel``): the world
+        velocity of C's origin (planar slides, or the free joint's linear part) rotated
+        into C, and the yaw rate (the hinge, or the free joint's body-frame z rate).
+
+        Args:
+            qvel: ``(n, nv)`` joint velocities.
+            rot: the trunk's axes in the world, ``(n, 3, 3)``.
+
+        """
+        v = qvel[:, self.base_dofs]
+        lin = v[:, :3] if self.free else np.concatenate([v[:, :2], np.zeros((v.shape[0], 1))],
+                                                        axis=1)
+        out = rotate_back(rot, lin)
+        out[:, 2] = v[:, 5] if self.free else v[:, 2]
+        return out
 
     def push_force(self, bodies: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The seed's ``G^T F^E`` (17,) of ``xfrc_applied`` on ``bodies``, and those wrenches.
@@ -105,89 +118,78 @@ class BaseState:
         return out, wrench
 
 
+def rotate(m: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``m @ v`` over leading axes (``m``: ``(..., 3, 3)``, ``v``: ``(..., 3)``).
+
+    Written out element by element so that every row's result is the same bits whatever
+    the batch size (NumPy's einsum and matmul pick their inner loop by shape).
+    """
+    return (m[..., :, 0] * v[..., None, 0] + m[..., :, 1] * v[..., None, 1]
+            + m[..., :, 2] * v[..., None, 2])
+
+
+def rotate_back(m: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``m^T @ v`` over leading axes, as :func:`rotate`."""
+    return (m[..., 0, :] * v[..., None, 0] + m[..., 1, :] * v[..., None, 1]
+            + m[..., 2, :] * v[..., None, 2])
+
+
+def add_pad_sensors(spec: mujoco.MjSpec) -> None:
+    """The box's contact sensors: each palm's net wrench and whether the floor is touched.
+
+    MuJoCo sums each pair's contacts in C (``reduce="netforce"``: the net force and torque in
+    the world frame, about the point ``pos`` it reports), so the single and the batched env
+    read the same numbers from ``sensordata``.
+    """
+    field = mujoco.mjtConDataField
+    wrench = sum(1 << int(f) for f in (field.mjCONDATA_FOUND, field.mjCONDATA_FORCE,
+                                       field.mjCONDATA_TORQUE, field.mjCONDATA_POS))
+    for other, data in (("pad_left", wrench), ("pad_right", wrench),
+                        ("floor", 1 << int(field.mjCONDATA_FOUND))):
+        spec.add_sensor(name=f"box_{other}", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                        objtype=mujoco.mjtObj.mjOBJ_GEOM, objname="box",
+                        reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=other,
+                        intprm=[data, 3, 1])  # reduce 3: netforce, one result
+
+
 class PadContacts:
-    """The box's contact wrenches on the palm pads, from MuJoCo's contacts.
+    """The box's contact wrenches on the palm pads, from the sensors of :func:`add_pad_sensors`.
 
     Args:
-        model, data: a model with geoms ``box``, ``pad_left``, ``pad_right``, ``floor``.
+        model: a model with geoms ``box``, ``pad_left``, ``pad_right``, ``floor`` and those
+            sensors.
 
     """
 
     #: Half thickness of a palm pad on the tool body, m.
     HALF = 0.01
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        self.model, self.data = model, data
-        self.box = model.geom("box").id
-        self.floor = model.geom("floor").id
-        self.pads = (model.geom("pad_left").id, model.geom("pad_right").id)
-        self.tools = (model.body("ee_left").id, model.body("ee_right").id)
-        self._force = np.zeros(6)
-        self._out = np.zeros(12)
+    def __init__(self, model: mujoco.MjModel) -> None:
+        self.tools = np.array([model.body("ee_left").id, model.body("ee_right").id])
+        adr = [int(model.sensor(f"box_{g}").adr[0]) for g in ("pad_left", "pad_right", "floor")]
+        self.pad_adr, self.floor_adr = np.array(adr[:2]), adr[2]
 
-    def read(self) -> tuple[np.ndarray, bool, bool]:
-        """``(pads (12,), held, on_floor)`` of the current contacts.
+    def read(self, sensordata: np.ndarray, xpos: np.ndarray, xmat: np.ndarray,
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(pads (n, 12), held (n,), on_floor (n,))`` of ``n`` envs' arrays.
 
         ``pads``: the box's force and torque on each palm in its tool frame (N, N m about
         the tool origin); ``held``: both palms touched; ``on_floor``: the floor touched.
-        In Python floats on purpose: it runs every step over a handful of contacts, where
-        NumPy's per-call cost on 3-vectors would dominate.
+
+        Args:
+            sensordata: ``(n, nsensordata)``.
+            xpos: body positions ``(n, nbody, 3)``.
+            xmat: body orientations ``(n, nbody, 9)``.
+
         """
-        d = self.data
-        n = d.ncon
-        acc = [[0.0] * 6, [0.0] * 6]  # per pad: world force and world moment about 0
-        touched = [False, False]
-        on_floor = False
-        if n:
-            con = d.contact
-            box, floor, pads = self.box, self.floor, self.pads
-            force = self._force
-            for i, (g1, g2) in enumerate(con.geom[:n].tolist()):
-                if g1 == box:
-                    other = g2
-                elif g2 == box:
-                    other = g1
-                else:
-                    continue
-                if other == floor:
-                    on_floor = True
-                    continue
-                if other not in pads:
-                    continue
-                k = 0 if other == pads[0] else 1
-                touched[k] = True
-                mujoco.mj_contactForce(self.model, d, i, force)
-                fx, fy, fz, tx, ty, tz = force.tolist()
-                r = con.frame[i].tolist()  # rows: the contact axes in the world
-                sign = 1.0 if g2 == other else -1.0  # the force acts on geom2
-                wf = (sign * (r[0] * fx + r[3] * fy + r[6] * fz),
-                      sign * (r[1] * fx + r[4] * fy + r[7] * fz),
-                      sign * (r[2] * fx + r[5] * fy + r[8] * fz))
-                px, py, pz = con.pos[i].tolist()
-                a = acc[k]
-                a[0] += wf[0]
-                a[1] += wf[1]
-                a[2] += wf[2]
-                # moment about the world origin: torque + pos x force (shifted below)
-                a[3] += sign * (r[0] * tx + r[3] * ty + r[6] * tz) + py * wf[2] - pz * wf[1]
-                a[4] += sign * (r[1] * tx + r[4] * ty + r[7] * tz) + pz * wf[0] - px * wf[2]
-                a[5] += sign * (r[2] * tx + r[5] * ty + r[8] * tz) + px * wf[1] - py * wf[0]
-        out = self._out
-        for k in (0, 1):
-            if not touched[k]:
-                out[6 * k:6 * k + 6] = 0.0
-                continue
-            fx, fy, fz, mx, my, mz = acc[k]
-            tool = self.tools[k]
-            ox, oy, oz = d.xpos[tool].tolist()
-            # about the tool origin: M_o - o x F
-            mx, my, mz = (mx - (oy * fz - oz * fy), my - (oz * fx - ox * fz),
-                          mz - (ox * fy - oy * fx))
-            m = d.xmat[tool].tolist()  # R (row-major): tool frame = R^T world
-            out[6 * k:6 * k + 6] = (m[0] * fx + m[3] * fy + m[6] * fz,
-                                    m[1] * fx + m[4] * fy + m[7] * fz,
-                                    m[2] * fx + m[5] * fy + m[8] * fz,
-                                    m[0] * mx + m[3] * my + m[6] * mz,
-                                    m[1] * mx + m[4] * my + m[7] * mz,
-                                    m[2] * mx + m[5] * my + m[8] * mz)
-        return out.copy(), touched[0] and touched[1], on_floor
+        cols = self.pad_adr[:, None] + np.arange(10)  # found, force, torque, pos
+        raw = sensordata[:, cols]  # (n, 2, 10)
+        force, torque, point = raw[..., 1:4], raw[..., 4:7], raw[..., 7:10]
+        arm = point - xpos[:, self.tools]
+        moment = torque + np.cross(arm, force)
+        rot = xmat[:, self.tools].reshape(-1, 2, 3, 3)
+        pads = np.concatenate([rotate_back(rot, force), rotate_back(rot, moment)], axis=2)
+        found = raw[..., 0] > 0
+        pads *= found[..., None]  # no contact, no wrench
+        return (pads.reshape(-1, 12), found[:, 0] & found[:, 1],
+                sensordata[:, self.floor_adr] > 0)

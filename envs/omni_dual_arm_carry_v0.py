@@ -12,7 +12,13 @@ import mujoco
 import numpy as np
 
 from simgap.envs.base import SimgapEnv, make_config
-from simgap.envs.omni_base import BaseState, PadContacts
+from simgap.envs.omni_base import (
+    BaseState,
+    PadContacts,
+    add_pad_sensors,
+    rotate,
+    rotate_back,
+)
 from simgap.models.effects.base import Effect
 from simgap.models.effects.contact import Contact
 from simgap.models.registry import load_robot
@@ -132,15 +138,94 @@ class CarryTask:
         return sum(terms.values()), terms
 
 
-class _Slots:
-    """The observation's slices as attributes (no dict lookups per step)."""
+class CarryObserver:
+    """OmniDualArmCarry's observation of ``n`` envs' MuJoCo arrays.
 
-    def __init__(self, slices: dict[str, slice]) -> None:
-        for name, sl in slices.items():
-            setattr(self, name, sl)
-        twist, goal = slices["box_twist"].start, slices["goal"].start
-        self.box_lin, self.box_ang = slice(twist, twist + 3), slice(twist + 3, twist + 6)
-        self.goal_xy, self.goal_heading = slice(goal, goal + 2), slice(goal + 2, goal + 4)
+    One implementation for the single env (``n = 1``, views of its ``MjData``) and the
+    batched one (the batch's bound rows).
+
+    Positions are those of the state after the step; the palms' wrenches come from the
+    contact sensors of the step's last substep (:class:`~simgap.envs.omni_base.PadContacts`).
+    """
+
+    def __init__(self, model: mujoco.MjModel, base: BaseState, slices: dict[str, slice],
+                 config: CarryConfig) -> None:
+        self.base, self.pads, self.config = base, PadContacts(model), config
+        self.size = max(sl.stop for sl in slices.values())
+        self.slices = slices
+        self.trunk, self.box = base.trunk, model.body("box").id
+        box = model.joint("box")
+        self.box_dofs = np.arange(int(box.dofadr[0]), int(box.dofadr[0]) + 6)
+
+    def __call__(self, xpos: np.ndarray, xmat: np.ndarray, qvel: np.ndarray,
+                 wheel_rates: np.ndarray, sensordata: np.ndarray, q: np.ndarray,
+                 qd: np.ndarray, goal: np.ndarray, push: np.ndarray) -> tuple[np.ndarray, ...]:
+        """``(obs (n, n_obs), dist, heading, held, dropped)`` (each ``(n,)``).
+
+        Args:
+            xpos: body positions ``(n, nbody, 3)``.
+            xmat: body orientations ``(n, nbody, 9)``.
+            qvel: joint velocities ``(n, nv)``.
+            wheel_rates: ``(n, 3)``.
+            sensordata: ``(n, nsensordata)``.
+            q: arm joint readings ``(n, 14)``.
+            qd: their rates ``(n, 14)``.
+            goal: ``(n, 3)``.
+            push: ``(n, 17)``, the seed's ``G^T F^E`` of the pushes.
+
+        """
+        s, n = self.slices, xpos.shape[0]
+        obs = np.empty((n, self.size))
+        origin = xpos[:, self.trunk]
+        rot_c = xmat[:, self.trunk].reshape(n, 3, 3)
+        box_rot = xmat[:, self.box].reshape(n, 3, 3)
+        box_xyz = xpos[:, self.box]
+        vel = qvel[:, self.box_dofs]  # world linear, body angular
+        # box position, its linear and angular velocity and the goal offset, into C at once
+        vecs = np.zeros((n, 4, 3))
+        vecs[:, 0] = box_xyz - origin
+        vecs[:, 1] = vel[:, :3]
+        vecs[:, 2] = rotate(box_rot, vel[:, 3:])
+        vecs[:, 3, :2] = goal[:, :2] - origin[:, :2]
+        in_c = rotate_back(rot_c[:, None], vecs)  # (n, 4, 3)
+        heading = np.arctan2(rot_c[:, 1, 0], rot_c[:, 0, 0])
+        box_heading = np.arctan2(box_rot[:, 1, 0], box_rot[:, 0, 0])
+        rel = goal[:, 2] - box_heading
+        pads, held, on_floor = self.pads.read(sensordata, xpos, xmat)
+        obs[:, s["base_xy"]] = origin[:, :2]
+        obs[:, s["base_heading"]] = np.stack([np.cos(heading), np.sin(heading)], axis=1)
+        obs[:, s["base_twist"]] = self.base.twist(qvel, rot_c)
+        obs[:, s["wheel_rates"]] = wheel_rates
+        obs[:, s["q"]], obs[:, s["qd"]] = q, qd
+        obs[:, s["box_pos"]] = in_c[:, 0]
+        rel_rot = np.stack([rotate_back(rot_c, box_rot[:, :, k]) for k in range(3)], axis=2)
+        obs[:, s["box_quat"]] = _quat(rel_rot)
+        twist = s["box_twist"].start
+        obs[:, twist:twist + 3], obs[:, twist + 3:twist + 6] = in_c[:, 1], in_c[:, 2]
+        g = s["goal"].start
+        obs[:, g:g + 2] = in_c[:, 3, :2]
+        obs[:, g + 2:g + 4] = np.stack([np.cos(rel), np.sin(rel)], axis=1)
+        obs[:, s["pads"]], obs[:, s["push"]] = pads, push
+        dist = np.hypot(goal[:, 0] - box_xyz[:, 0], goal[:, 1] - box_xyz[:, 1])
+        heading_err = np.abs(wrap(rel))
+        dropped = on_floor | (box_xyz[:, 2] < self.config.drop_height)
+        return obs, dist, heading_err, held & ~dropped, dropped
+
+
+def _quat(rot: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``(n, 4)`` (w, x, y, z; w >= 0) of rotation matrices ``(n, 3, 3)``.
+
+    Each component's magnitude from the diagonal, the vector part's signs from the
+    off-diagonal differences (exact for rotations; no branch per env).
+    """
+    m = rot
+    d0, d1, d2 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
+    q = 0.5 * np.sqrt(np.maximum(0.0, np.stack([1 + d0 + d1 + d2, 1 + d0 - d1 - d2,
+                                                1 - d0 + d1 - d2, 1 - d0 - d1 + d2], axis=1)))
+    q[:, 1] = np.copysign(q[:, 1], m[:, 2, 1] - m[:, 1, 2])
+    q[:, 2] = np.copysign(q[:, 2], m[:, 0, 2] - m[:, 2, 0])
+    q[:, 3] = np.copysign(q[:, 3], m[:, 1, 0] - m[:, 0, 1])
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
 class OmniDualArmCarryEnv(SimgapEnv):
@@ -272,7 +357,10 @@ class OmniDualArmCarryEnv(SimgapEnv):
     | `drop_height` | `0.5` | lowest box centre still held, m |
 
     ## Version History
-    - v0: initial version (simgap 0.1.0).
+    - v0: initial version (simgap 0.1.0). Before the batched env, ``base_twist`` was read
+      from MuJoCo's ``cvel`` (one physics substep old); it is now the base joints'
+      velocity after the step, and the palms' wrenches come from contact sensors (the same
+      numbers as before); the env is still v0, as no released version had it.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -308,18 +396,12 @@ class OmniDualArmCarryEnv(SimgapEnv):
         if np.any(self.home < lo[3:]) or np.any(self.home > hi[3:]):
             raise ValueError("home lies outside the arms' joint ranges")
         self.base = BaseState(robot, self.model, self.data)
-        self.pads = PadContacts(self.model, self.data)
         box = self.model.joint("box")
         self._box_qpos = int(box.qposadr[0])
         self._box_qvel = int(box.dofadr[0])
         self._box_body = self.model.body("box").id
         self._seed_bodies = np.array([self.model.body(n).id for n in robot.body_names])
-        # live views and slots for the per-step observation (see _observe)
-        self._xpos, self._xmat = self.data.xpos, self.data.xmat
-        self._box_vel = self.data.qvel[self._box_qvel:self._box_qvel + 6]
-        self._wheel_rates = self.data.actuator_velocity[:3]
-        self._cols = np.zeros((3, 4))
-        self._slots = _Slots(slices)
+        self.observer = CarryObserver(self.model, self.base, slices, cfg)
         self._goal = np.zeros(3)
         self._quat = np.zeros(4)
         self._hold = 0
@@ -354,6 +436,7 @@ class OmniDualArmCarryEnv(SimgapEnv):
                 size=[0.05, 0.05, PadContacts.HALF], contype=0, conaffinity=BOX_BIT, condim=4,
                 friction=[cfg.pad_friction, 0.02, 1e-4], mass=0, density=0,
                 rgba=[0.2, 0.2, 0.2, 1])
+        add_pad_sensors(spec)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -388,7 +471,8 @@ class OmniDualArmCarryEnv(SimgapEnv):
             self.base.set(np.zeros(3))
             self._reset_state(q, np.zeros(14))
             self._place_box()
-            if self.pads.read()[1]:
+            d = self.data
+            if self.observer.pads.read(d.sensordata[None], d.xpos[None], d.xmat[None])[1][0]:
                 return
         raise ValueError(f"init_noise {noise} rad never lets both palms touch the box")
 
@@ -404,56 +488,20 @@ class OmniDualArmCarryEnv(SimgapEnv):
         mujoco.mj_forward(self.model, self.data)
 
     def _observe(self, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
-        """Observation, reward terms and info of the current state.
-
-        Lean on purpose (it runs every step): live views of MuJoCo's arrays cached at
-        construction, the trunk-frame quantities rotated in one product, the reward in
-        Python floats.
-        """
-        s = self._slots
-        obs = np.empty(self._last_obs.size)
-        xpos, xmat = self._xpos, self._xmat
-        trunk, boxb = self.base.trunk, self._box_body
-        origin = xpos[trunk]
-        rot_c = xmat[trunk].reshape(3, 3)
-        box_rot = xmat[boxb].reshape(3, 3)
-        box_xyz = xpos[boxb]
-        heading = math.atan2(rot_c[1, 0], rot_c[0, 0])
-        vel = self._box_vel  # world linear, body angular (a live view)
-        # box position, linear and angular velocity and goal offset, all into C at once
-        cols = self._cols
-        cols[:, 0] = box_xyz - origin
-        cols[:, 1] = vel[:3]
-        cols[:, 2] = box_rot @ vel[3:]
-        cols[:2, 3] = self._goal[:2] - origin[:2]  # (row 2 stays 0)
-        in_c = rot_c.T @ cols
+        """Observation, reward terms and info of the current state (see :class:`CarryObserver`)."""
+        d = self.data
         q, qd = self._measure()
-        pads, held, on_floor = self.pads.read()
         push, wrench = self.base.push_force(self._seed_bodies)
-        obs[s.base_xy] = origin[:2]
-        obs[s.base_heading] = (math.cos(heading), math.sin(heading))
-        obs[s.base_twist] = self.base.twist()
-        obs[s.wheel_rates] = self._wheel_rates
-        obs[s.q], obs[s.qd] = q, qd
-        obs[s.box_pos] = in_c[:, 0]
-        mujoco.mju_mat2Quat(self._quat, (rot_c.T @ box_rot).ravel())
-        obs[s.box_quat] = self._quat
-        obs[s.box_lin] = in_c[:, 1]
-        obs[s.box_ang] = in_c[:, 2]
-        box_heading = math.atan2(box_rot[1, 0], box_rot[0, 0])
-        rel = self._goal[2] - box_heading
-        obs[s.goal_xy] = in_c[:2, 3]
-        obs[s.goal_heading] = (math.cos(rel), math.sin(rel))
-        obs[s.pads], obs[s.push] = pads, push
-        dist = math.hypot(self._goal[0] - box_xyz[0], self._goal[1] - box_xyz[1])
-        heading_err = abs((rel + math.pi) % (2 * math.pi) - math.pi)
-        dropped = bool(on_floor or box_xyz[2] < self.config.drop_height)
-        held = bool(held and not dropped)
-        reward, info = self.task.reward_one(dist, heading_err, float(action @ action), held,
+        obs, dist, heading, held, dropped = self.observer(
+            d.xpos[None], d.xmat[None], d.qvel[None], d.actuator_velocity[None, :3],
+            d.sensordata[None], q[None], qd[None], self._goal[None], push[None])
+        dist, heading = float(dist[0]), float(heading[0])
+        held, dropped = bool(held[0]), bool(dropped[0])
+        reward, info = self.task.reward_one(dist, heading, float(action @ action), held,
                                             dropped)
-        info.update(reward=reward, dist=dist, heading=heading_err, held=held,
+        info.update(reward=reward, dist=dist, heading=heading, held=held,
                     dropped=dropped, goal=self._goal.copy(), external_wrench=wrench)
-        return obs, info
+        return obs[0], info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Apply ``action`` for ``frame_skip`` timesteps; see the class docstring."""

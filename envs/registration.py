@@ -29,9 +29,9 @@ ENV_SPECS: tuple[EnvEntry, ...] = (
     # ``vectorization_mode="sync"`` (a SyncVectorEnv of single envs) runs it.
     EnvEntry("simgap/CraneAssembly-v0", "simgap.envs.crane_assembly_v0:CraneAssemblyEnv", 750,
              "simgap.envs.vector:make_crane_vec"),
-    # No batched env yet: gym.make_vec builds a SyncVectorEnv of single envs.
     EnvEntry("simgap/OmniDualArmCarry-v0",
-             "simgap.envs.omni_dual_arm_carry_v0:OmniDualArmCarryEnv", 400),
+             "simgap.envs.omni_dual_arm_carry_v0:OmniDualArmCarryEnv", 400,
+             "simgap.envs.omni_vector:OmniDualArmCarryVectorEnv"),
 )
 
 

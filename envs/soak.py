@@ -95,11 +95,17 @@ def soak_single(env_id: str, effect: str, steps: int, seed: int = 0,
 def soak_batched(env_id: str, effect: str, steps: int, num_envs: int = 64, seed: int = 0,
                  progress: bool = True, max_seconds: float | None = None
                  ) -> dict[str, Any] | None:
-    """Soak the batched env of ``env_id`` (``steps`` env steps in all); ``None`` if it has none."""
+    """Soak the batched env of ``env_id`` (``steps`` env steps in all).
+
+    ``None`` if it has none, or none that runs ``effect``.
+    """
     if gym.spec(env_id).vector_entry_point is None:
         return None
-    venv = gym.make_vec(env_id, num_envs, vectorization_mode="vector_entry_point",
-                        effects=(effect,))
+    try:
+        venv = gym.make_vec(env_id, num_envs, vectorization_mode="vector_entry_point",
+                            effects=(effect,))
+    except ValueError:  # an effect the batch cannot run (it names vectorization_mode="sync")
+        return None
     venv.action_space.seed(seed)
     venv.reset(seed=seed)
     rss, nonfinite, unstable, unstable_trunc, episodes = [], 0, 0, 0, 0

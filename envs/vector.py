@@ -128,7 +128,7 @@ class BatchedSimgapEnv(VectorEnv):
         self.batch = Batch(self.model, n, nthread=self.nthread, persistent=self._persistent)
         self._qpos, self._qvel = self.batch.bind("qpos"), self.batch.bind("qvel")
         self._ctrl = self.batch.bind("ctrl")
-        self._ee = self.batch.bind("xpos")[:, self.model.body("ee").id]
+        self._ee = self.batch.bind("xpos")[:, self.model.body(self.robot.ee_bodies[0]).id]
         self._qpos_idx, self._qvel_idx = plant.qpos_idx, plant.qvel_idx
         # Link-side joints split off a controlled joint (backlash): set with it on reset.
         self._follow = (getattr(plant, "_follow_src", np.zeros(0, int)),
@@ -177,6 +177,10 @@ class BatchedSimgapEnv(VectorEnv):
                        ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Reward and info of diverged envs, from their last finite observation."""
         raise NotImplementedError
+
+    def _terminated(self, ok: np.ndarray) -> np.ndarray:
+        """Which of the ``ok`` envs (stepped, finite) ended their episode (default: none)."""
+        return np.zeros(self.num_envs, dtype=bool)
 
     # -- physics ------------------------------------------------------------------------------
     def _advance(self, sel: np.ndarray | None) -> None:
@@ -323,7 +327,7 @@ class BatchedSimgapEnv(VectorEnv):
             obs[bad] = self._last_obs[bad]
         self._last_obs[ok | reset] = obs[ok | reset]
         reward = np.where(stepped, reward, 0.0)
-        terminated = np.zeros(self.num_envs, dtype=bool)
+        terminated = self._terminated(ok)
         truncated = stepped & (bad | (self._steps >= self.max_episode_steps))
         self._autoreset = terminated | truncated
         reset_info = self._reset_info(obs)

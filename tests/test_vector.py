@@ -197,7 +197,8 @@ def test_soak_run_checks_memory_nans_and_truncation(tmp_path):
     assert row["episodes"] >= 1 and row["rss_warm_mb"] > 0
     vec = soak_batched("simgap/Arm6Reach-v0", "joint_friction", 400, num_envs=4, progress=False)
     assert vec["steps"] == 400 and vec["nonfinite"] == 0
-    assert soak_batched("simgap/OmniDualArmCarry-v0", "actuator_delay", 10) is None  # no batch
+    # actuator_delay acts between substeps: the batched carry cannot run it
+    assert soak_batched("simgap/OmniDualArmCarry-v0", "actuator_delay", 10) is None
     assert main(["perf", "--soak", "--soak-steps", "60", "--num-envs", "2", "--env",
                  "simgap/Arm6Track-v0", "--out", str(tmp_path)]) in (0, 1)
     assert (tmp_path / "soak.csv").is_file() and (tmp_path / "soak.json").is_file()
