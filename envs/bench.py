@@ -1,6 +1,6 @@
 """Env speed benchmarks: ``simgap perf --out results/perf``.
 
-Two measurements, each against a reference in the same run (the machines are noisy, so
+Four measurements, each against a reference in the same run (the machines are noisy, so
 every measurement is interleaved with its reference, repeated, and reduced by medians):
 
 1. **Per-call ``env.step`` overhead**: the wall time of ``env.step`` minus the time of
@@ -11,10 +11,12 @@ every measurement is interleaved with its reference, repeated, and reduced by me
    (``gym.make_vec(..., vectorization_mode="vector_entry_point")``) against a
    ``SyncVectorEnv`` of the same single env, at the same ``num_envs``.
 
-3. **MPC solve time** (:mod:`simgap.mpc.bench`): the fast NMPC against default ipopt on
+3. **Physics fraction**: the batched env's steps/s over bare ``mujoco.rollout`` of the same
+   model, envs, threads and substeps (:func:`bench_physics`).
+4. **MPC solve time** (:mod:`simgap.mpc.bench`): the fast NMPC against default ipopt on
    the same closed-loop states.
 
-Results land in ``<out>/env_step.csv``, ``<out>/vector.csv`` and
+Results land in ``<out>/env_step.csv``, ``<out>/vector.csv``, ``<out>/physics.csv`` and
 ``<out>/perf.json`` / ``<out>/perf.md`` (command, versions, machine, date).
 """
 
@@ -36,7 +38,7 @@ import mujoco
 import numpy as np
 from tqdm import tqdm
 
-from simgap.files import write_csv, write_json
+from simgap.files import write_csv, write_json, write_text
 
 #: The reference env of the overhead benchmark.
 REFERENCE_ENV = "Pusher-v5"
@@ -250,6 +252,62 @@ def bench_vector(
     return rows
 
 
+def bench_physics(
+    env_ids: list[str],
+    num_envs: int = 64,
+    reps: int = 5,
+    steps: int = 40,
+    seed: int = 0,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """The batched env's steps/s as a fraction of bare ``mujoco.rollout`` on its model.
+
+    The rollout runs the same number of envs, threads and physics substeps from the envs'
+    reset states, under the same torques (``action * effort`` held over each step's
+    substeps), and does nothing else: no observation, reward, reset or Python per step.
+    Timings interleave, each a median over ``reps``.
+
+    Returns:
+        One row per env: ``env_id, num_envs, nthread, env_steps_per_s,
+        rollout_steps_per_s, fraction`` (env over rollout), ``reps, steps``.
+
+    """
+    from mujoco import rollout
+
+    rows = []
+    for env_id in env_ids:
+        venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point")
+        env = venv.unwrapped
+        try:
+            space = venv.action_space
+            actions = _actions(space, (steps, *space.shape), seed)
+            venv.reset(seed=seed)
+            m, spec = env.model, mujoco.mjtState.mjSTATE_FULLPHYSICS
+            start = np.zeros((num_envs, mujoco.mj_stateSize(m, spec)))
+            for i in range(num_envs):
+                mujoco.mj_getState(m, env.batch.get_data(i), start[i], spec)
+            torque = np.clip(actions, -1, 1) * env._effort  # (steps, n, nu)
+            control = np.repeat(torque.transpose(1, 0, 2), env.frame_skip, axis=1)
+            datas = [mujoco.MjData(m) for _ in range(env.nthread)]
+            rollout.rollout(m, datas, start, control[:, :2], persistent_pool=True)  # warm-up
+            _time_vector(venv, actions[:2])
+            t_env, t_roll = [], []
+            for _ in tqdm(range(reps), desc=f"physics {env_id}", disable=not progress,
+                          leave=False):
+                t_env.append(_time_vector(venv, actions))
+                t0 = time.perf_counter()
+                rollout.rollout(m, datas, start, control, persistent_pool=True)
+                t_roll.append(num_envs * steps / (time.perf_counter() - t0))
+        finally:
+            venv.close()
+        env_rate, roll_rate = float(np.median(t_env)), float(np.median(t_roll))
+        rows.append({"env_id": env_id, "num_envs": num_envs, "nthread": env.nthread,
+                     "env_steps_per_s": env_rate, "rollout_steps_per_s": roll_rate,
+                     "fraction": env_rate / roll_rate, "reps": reps, "steps": steps})
+    rollout.shutdown_persistent_pool()
+    return rows
+
+
 def machine_info() -> dict[str, Any]:
     """Versions, CPU, date and git commit of this run, for the result files."""
     cpu = platform.processor()
@@ -291,7 +349,8 @@ def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
                          for row in rows])
 
 
-def _markdown(info: dict[str, Any], step: list[dict], vec: list[dict], mpc: Any) -> str:
+def _markdown(info: dict[str, Any], step: list[dict], vec: list[dict], mpc: Any,
+              physics: list[dict] | None = None) -> str:
     """A short human-readable report of one run."""
     lines = ["# simgap perf", "", f"`{info['command']}` on {info['date']}", ""]
     lines += [f"- {k}: {info[k]}" for k in ("cpu", "cpu_count", "load_avg_1min", "python",
@@ -309,6 +368,13 @@ def _markdown(info: dict[str, Any], step: list[dict], vec: list[dict], mpc: Any)
                   "| --- | --- | --- | --- | --- | --- |"]
         lines += [f"| {r['env_id']} | {r['mode']} | {r['num_envs']} | {r['nthread']}"
                   f" | {r['steps_per_s']:.0f} | {r['speedup']:.2f} |" for r in vec]
+    if physics:
+        lines += ["", "## batched env vs bare mujoco.rollout (env steps/s, medians)", "",
+                  "| env | num_envs | nthread | env | rollout | fraction |",
+                  "| --- | --- | --- | --- | --- | --- |"]
+        lines += [f"| {r['env_id']} | {r['num_envs']} | {r['nthread']}"
+                  f" | {r['env_steps_per_s']:.0f} | {r['rollout_steps_per_s']:.0f}"
+                  f" | {r['fraction']:.2f} |" for r in physics]
     if mpc is not None:
         lines += ["", "## MPC (simgap.mpc.bench)", "", "```", json.dumps(mpc, indent=1,
                                                                      default=str), "```"]
@@ -336,6 +402,7 @@ def run(args: argparse.Namespace) -> int:
     step_rows: list[dict[str, Any]] = []
     vec_rows: list[dict[str, Any]] = []
     mpc_result: Any = None
+    phys_rows: list[dict[str, Any]] = []
     if "step" in args.only:
         step_rows = bench_step_overhead(ids, reps=5 if quick else args.reps,
                                         steps=20 if quick else 50, seed=args.seed)
@@ -352,15 +419,24 @@ def run(args: argparse.Namespace) -> int:
         for r in vec_rows:
             print(f"{r['env_id']:>22} {r['mode']:>7} x{r['num_envs']}: {r['steps_per_s']:9.0f}"
                   f" steps/s ({r['speedup']:.2f}x sync)")
+    if "physics" in args.only:
+        phys_ids = [i for i in ids if gym.spec(i).vector_entry_point is not None]
+        phys_rows = bench_physics(phys_ids, num_envs=args.num_envs, reps=3 if quick else 7,
+                                  steps=10 if quick else 40, seed=args.seed)
+        _write_csv(out / "physics.csv", phys_rows)
+        for r in phys_rows:
+            print(f"{r['env_id']:>22} x{r['num_envs']}: env {r['env_steps_per_s']:9.0f} steps/s,"
+                  f" bare rollout {r['rollout_steps_per_s']:9.0f}: {r['fraction']:.2f}")
     if "mpc" in args.only:
         from simgap.mpc.bench import print_result, run_benchmark
 
         mpc_result = run_benchmark(episodes=1 if quick else 2, out=out,
                                    command="simgap perf " + " ".join(sys.argv[2:]))
         print_result(mpc_result)
-    info.update({"env_step": step_rows, "vector": vec_rows, "mpc": mpc_result})
-    (out / "perf.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
-    (out / "perf.md").write_text(_markdown(info, step_rows, vec_rows, mpc_result))
+    info.update({"env_step": step_rows, "vector": vec_rows, "physics": phys_rows,
+                 "mpc": mpc_result})
+    write_json(out / "perf.json", info)
+    write_text(out / "perf.md", _markdown(info, step_rows, vec_rows, mpc_result, phys_rows))
     print(f"wrote {out}/perf.json, perf.md")
     return 0
 
@@ -392,8 +468,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", default="results/perf", help="output folder")
     p.add_argument("--env", action="append", help="env id (repeatable; default: the arm6 envs)")
-    p.add_argument("--only", nargs="+", choices=("step", "vector", "mpc"),
-                   default=["step", "vector", "mpc"], help="which benchmarks to run")
+    p.add_argument("--only", nargs="+", choices=("step", "vector", "physics", "mpc"),
+                   default=["step", "vector", "physics", "mpc"], help="which benchmarks to run")
     p.add_argument("--num-envs", type=int, default=64, help="envs per vector env")
     p.add_argument("--reps", type=int, default=30, help="repetitions of the overhead benchmark")
     p.add_argument("--seed", type=int, default=0, help="seed of resets and actions")

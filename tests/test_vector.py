@@ -187,6 +187,34 @@ def test_perf_benchmarks_return_complete_rows():
     assert vec[1]["nthread"] == 1 and all(r["steps_per_s"] > 0 for r in vec)
 
 
+def test_physics_fraction_rolls_out_the_envs_own_trajectory():
+    """The bare rollout replays the batched env's own physics: from its reset states under
+    its torques, MuJoCo's rollout ends where the env's steps end."""
+    import mujoco
+    from mujoco import rollout
+
+    from simgap.envs.bench import bench_physics
+
+    (row,) = bench_physics([REACH], num_envs=2, reps=1, steps=3, progress=False)
+    assert row["env_steps_per_s"] > 0 and row["rollout_steps_per_s"] > 0
+    assert row["fraction"] == pytest.approx(row["env_steps_per_s"] / row["rollout_steps_per_s"])
+    venv = gym.make_vec(REACH, num_envs=2, vectorization_mode="vector_entry_point")
+    env = venv.unwrapped
+    venv.reset(seed=0)
+    m, spec = env.model, mujoco.mjtState.mjSTATE_FULLPHYSICS
+    start = np.zeros((2, mujoco.mj_stateSize(m, spec)))
+    for i in range(2):
+        mujoco.mj_getState(m, env.batch.get_data(i), start[i], spec)
+    a = np.full((2, 6), 0.3)
+    for _ in range(3):
+        venv.step(a)
+    control = np.repeat((a * env._effort)[:, None], 3 * env.frame_skip, axis=1)
+    state, _ = rollout.rollout(m, [mujoco.MjData(m)], start, control)
+    qpos = state[:, -1, 1:1 + m.nq]  # FULLPHYSICS: time, then qpos
+    np.testing.assert_array_equal(qpos, env._qpos)
+    venv.close()
+
+
 def test_soak_run_checks_memory_nans_and_truncation(tmp_path):
     """``simgap perf --soak`` at a toy size: its rows and checks (the real run is 1e6 steps)."""
     from simgap.cli import main
