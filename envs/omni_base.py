@@ -186,7 +186,10 @@ class PadContacts:
         raw = sensordata[:, cols]  # (n, 2, 10)
         force, torque, point = raw[..., 1:4], raw[..., 4:7], raw[..., 7:10]
         arm = point - xpos[:, self.tools]
-        moment = torque + np.cross(arm, force)
+        ax, ay, az = arm[..., 0], arm[..., 1], arm[..., 2]
+        fx, fy, fz = force[..., 0], force[..., 1], force[..., 2]
+        moment = torque + np.stack([ay * fz - az * fy, az * fx - ax * fz, ax * fy - ay * fx],
+                                   axis=-1)  # arm x force (np.cross costs 20 us here)
         rot = xmat[:, self.tools].reshape(-1, 2, 3, 3)
         pads = np.concatenate([rotate_back(rot, force), rotate_back(rot, moment)], axis=2)
         found = raw[..., 0] > 0
