@@ -402,6 +402,7 @@ class OmniDualArmCarryEnv(SimgapEnv):
         self._box_body = self.model.body("box").id
         self._seed_bodies = np.array([self.model.body(n).id for n in robot.body_names])
         self.observer = CarryObserver(self.model, self.base, slices, cfg)
+        self.pads = self.observer.pads  # the palms' wrench reader (public, as before)
         self._goal = np.zeros(3)
         self._quat = np.zeros(4)
         self._hold = 0

@@ -75,11 +75,18 @@ def test_make_after_import_simgap():
 
 
 def test_vector_entry_points_are_registered():
-    """Each id with a batched env names a vector entry point in ``simgap.envs.vector``."""
+    """Each id with a batched env names a vector entry point in ``simgap.envs`` that builds
+    a Gymnasium ``VectorEnv``."""
+    import importlib
+
     for spec in ENV_SPECS:
         if spec.vector_entry_point is None:  # an id without a batched env: sync default
             continue
-        assert gym.spec(spec.id).vector_entry_point.startswith("simgap.envs.vector:")
+        entry = gym.spec(spec.id).vector_entry_point
+        assert entry == spec.vector_entry_point and entry.startswith("simgap.envs.")
+        module, name = entry.split(":")
+        target = getattr(importlib.import_module(module), name)
+        assert callable(target)
 
 
 def test_registered_time_limits_match_default_configs():
