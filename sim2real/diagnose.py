@@ -391,7 +391,8 @@ def fit_candidates(run: Run, screened: list[Screened]) -> tuple[list[Fit], dict[
     fits = [s.fit for s in short] + _transmissions(run, joints)
     seen, deflections = ee_side.ee_fits(sig, exclude=set(link_side.link_joints(sig)))
     fits += [f for f, _ in seen]
-    # their kinematic tests join the screening's family (the level divides by it)
+    # their kinematic tests join the screening's family (the level divides by it); no
+    # tolerance test (p = 0): no inertial error of the nominal model moves ee - FK(q)
     screened += [Screened(f, ResidualTest(0.0, 0.0, 1.0, 0.0), 0.0, kin) for f, kin in seen]
     for cand in registry.model("link_elasticity").locations(sig):
         fits.append(registry.fit_candidate(sig, cand))
