@@ -40,7 +40,6 @@ class BaseState:
             self.qadr_planar = model.jnt_qposadr[ids]
             self.base_dofs = model.jnt_dofadr[ids]
         self.arm_dofs = model.jnt_dofadr[[model.joint(n).id for n in ARM_JOINTS]]
-        self._vel = np.zeros(6)
         self._qfrc = np.zeros(model.nv)
 
     def set(self, pose: np.ndarray) -> None:

@@ -123,20 +123,6 @@ class CarryTask:
         total = sum(terms[k] for k in REWARD_TERMS)
         return total, terms
 
-    def reward_one(self, dist: float, heading: float, ctrl: float, held: bool, dropped: bool,
-                   ) -> tuple[float, dict[str, float]]:
-        """:meth:`reward` of one env in Python floats (``ctrl``: the action's squared norm)."""
-        cfg = self.config
-        terms = {
-            "reward_dist": -cfg.w_dist * dist,
-            "reward_heading": -cfg.w_heading * heading,
-            "reward_ctrl": -cfg.w_ctrl * ctrl,
-            "reward_success": cfg.w_success * float(
-                dist < cfg.success_tol and heading < cfg.heading_tol and held),
-            "reward_drop": -cfg.w_drop * float(dropped),
-        }
-        return sum(terms.values()), terms
-
 
 class CarryObserver:
     """OmniDualArmCarry's observation of ``n`` envs' MuJoCo arrays.
@@ -399,12 +385,10 @@ class OmniDualArmCarryEnv(SimgapEnv):
         box = self.model.joint("box")
         self._box_qpos = int(box.qposadr[0])
         self._box_qvel = int(box.dofadr[0])
-        self._box_body = self.model.body("box").id
         self._seed_bodies = np.array([self.model.body(n).id for n in robot.body_names])
         self.observer = CarryObserver(self.model, self.base, slices, cfg)
         self.pads = self.observer.pads  # the palms' wrench reader (public, as before)
         self._goal = np.zeros(3)
-        self._quat = np.zeros(4)
         self._hold = 0
         self._last_obs = np.zeros(start)
         self._unstable = False
@@ -473,7 +457,7 @@ class OmniDualArmCarryEnv(SimgapEnv):
             self._reset_state(q, np.zeros(14))
             self._place_box()
             d = self.data
-            if self.observer.pads.read(d.sensordata[None], d.xpos[None], d.xmat[None])[1][0]:
+            if self.pads.read(d.sensordata[None], d.xpos[None], d.xmat[None])[1][0]:
                 return
         raise ValueError(f"init_noise {noise} rad never lets both palms touch the box")
 
@@ -498,9 +482,8 @@ class OmniDualArmCarryEnv(SimgapEnv):
             d.sensordata[None], q[None], qd[None], self._goal[None], push[None])
         dist, heading = float(dist[0]), float(heading[0])
         held, dropped = bool(held[0]), bool(dropped[0])
-        reward, info = self.task.reward_one(dist, heading, float(action @ action), held,
-                                            dropped)
-        info.update(reward=reward, dist=dist, heading=heading, held=held,
+        reward, info = self.task.reward(dist, heading, action, held, dropped)
+        info.update(reward=float(reward), dist=dist, heading=heading, held=held,
                     dropped=dropped, goal=self._goal.copy(), external_wrench=wrench)
         return obs[0], info
 

@@ -27,7 +27,6 @@ from typing import Any
 
 import mujoco
 import numpy as np
-from gymnasium.utils import seeding
 
 from simgap.envs.omni_dual_arm_carry_v0 import REWARD_TERMS, OmniDualArmCarryEnv
 from simgap.envs.vector import BatchedSimgapEnv
@@ -87,17 +86,12 @@ class OmniDualArmCarryVectorEnv(BatchedSimgapEnv):
         sel = None if ids.size == self.num_envs else ids
         self.batch.reset(sel, stage=mujoco.mjtStage.mjSTAGE_NONE)  # warm start, time: fresh
         for k, i in enumerate(ids):
-            seed = None if seeds is None else seeds[k]
-            if seed is not None or self._rngs[i] is None:
-                self._rngs[i] = seeding.np_random(seed)[0]
-            single.np_random = self._rngs[i]  # the single env draws from env i's generator
+            single.np_random = self._rng(i, seeds, k)  # the single env draws from env i's
             single.reset(options=options)
             self._qpos[i], self._qvel[i] = d.qpos, d.qvel
             self._goals[i] = single.goal
         self.batch.forward(sel)
-        self._n_bad[ids] = self._bad_counts()[ids]
-        self._steps[ids] = 0
-        self._autoreset[ids] = False
+        self._episode_started(ids)
         self._hold[ids] = 0
 
     def _advance(self, sel: np.ndarray | None) -> None:

@@ -206,10 +206,7 @@ class BatchedSimgapEnv(VectorEnv):
         q0 = np.empty((ids.size, self._effort.size))
         qd0 = np.empty_like(q0)
         for k, i in enumerate(ids):
-            seed = None if seeds is None else seeds[k]
-            if seed is not None or self._rngs[i] is None:
-                self._rngs[i] = seeding.np_random(seed)[0]
-            q0[k], qd0[k] = self._sample(int(i), self._rngs[i], options)
+            q0[k], qd0[k] = self._sample(int(i), self._rng(i, seeds, k), options)
         sel = None if ids.size == self.num_envs else ids
         b = self.batch
         b.reset(sel, stage=mujoco.mjtStage.mjSTAGE_NONE)
@@ -224,6 +221,17 @@ class BatchedSimgapEnv(VectorEnv):
         for i in ids:
             for rt in self._runtimes[i]:
                 rt.reset(self._rngs[i])
+        self._episode_started(ids)
+
+    def _rng(self, i: int, seeds: Sequence[int | None] | None, k: int) -> np.random.Generator:
+        """Env ``i``'s generator, reseeded when ``seeds[k]`` (its entry) is given."""
+        seed = None if seeds is None else seeds[k]
+        if seed is not None or self._rngs[i] is None:
+            self._rngs[i] = seeding.np_random(seed)[0]
+        return self._rngs[i]
+
+    def _episode_started(self, ids: np.ndarray) -> None:
+        """Zero the step counters of the envs ``ids``, just reset."""
         self._n_bad[ids] = self._bad_counts()[ids]
         self._steps[ids] = 0
         self._autoreset[ids] = False

@@ -36,7 +36,9 @@ import scipy.stats
 from simgap.models.effects import Backlash, JointElasticity
 from simgap.models.effects.base import Effect
 from simgap.sim2real.candidates import Candidate, Fit
-from simgap.sim2real.rollout import Hypothesis, cached_plant, metric_errors, window_starts
+from simgap.sim2real.link_side import link_started
+from simgap.sim2real.motor_side import _fit_starts, _link_inertia
+from simgap.sim2real.rollout import Hypothesis, metric_errors
 from simgap.sim2real.scoring import ResidualTest, kinematic_test, pieces
 from simgap.sim2real.signals import Signals, forward_kinematics, kinematic_rows
 
@@ -191,24 +193,6 @@ def suspects(sig: Signals, found: Deflections, exclude: set[str]) -> list[tuple[
     return [(e, j) for _, e, j in hits[:cfg.ee_transmissions]]
 
 
-def _replay_states(sig: Signals, eff: Effect, joint: str, lag: np.ndarray,
-                   ) -> tuple[Any, np.ndarray, np.ndarray]:
-    """The plant of ``eff`` and every row's state with ``joint``'s link ``lag`` behind."""
-    plant = cached_plant(sig.nominal.robot, (eff,), sig.dt)
-    m = plant.model
-    j = sig.nominal.robot.joint_names.index(joint)
-    link = m.joint(f"{joint}_link").id
-    lq, lv = int(m.jnt_qposadr[link]), int(m.jnt_dofadr[link])
-    rows = sig.qf.shape[0]
-    qpos = np.zeros((rows, m.nq))
-    qvel = np.zeros((rows, m.nv))
-    qpos[:, plant.qpos_idx], qvel[:, plant.qvel_idx] = sig.qf, sig.qdf
-    full = np.r_[lag, lag[-1:]][:rows]
-    qpos[:, lq] = sig.qf[:, j] - full
-    qvel[:, lv] = sig.qdf[:, j] - np.gradient(full, sig.dt)
-    return plant, qpos, qvel
-
-
 def link_lag(sig: Signals, effect: str, joint: str, p: dict[str, float], found: Deflections,
              ) -> np.ndarray:
     """Per row, how far the link lags its encoder under parameters ``p`` (see module).
@@ -234,16 +218,12 @@ def _candidate(sig: Signals, effect: str, joint: str, p: dict[str, float],
     else:
         eff = Backlash(location=joint, width=p["width"], rotor=p["rotor"])
     lag = link_lag(sig, effect, joint, p, found)
-    _, qpos, qvel = _replay_states(sig, eff, joint, lag)
+    j = sig.nominal.robot.joint_names.index(joint)
+    rows = sig.qf.shape[0]
+    full = np.r_[lag, lag[-1:]][:rows]
+    qpos, qvel = link_started(sig, eff, joint, sig.qf[:, j] - full,
+                              sig.qdf[:, j] - np.gradient(full, sig.dt))
     return eff, Hypothesis((eff,), label=f"{effect}:{joint}", hidden=(qpos, qvel))
-
-
-def _fit_starts(sig: Signals) -> np.ndarray:
-    starts = window_starts(sig, sig.train, sig.horizon)
-    starts = starts[starts * sig.dt >= sig.cfg.settle_s]
-    if len(starts) > sig.cfg.fit_windows:
-        starts = starts[np.linspace(0, len(starts) - 1, sig.cfg.fit_windows).astype(int)]
-    return starts
 
 
 def ee_fit(sig: Signals, effect: str, joint: str, found: Deflections) -> Fit:
@@ -260,9 +240,8 @@ def ee_fit(sig: Signals, effect: str, joint: str, found: Deflections) -> Fit:
     cfg = sig.cfg
     i = found.joints.index(joint)
     nyquist = cfg.motor_mode_nyquist * np.pi / sig.dt
-    j = sig.nominal.robot.joint_names.index(joint)
-    inertia = float(np.asarray(sig.nominal.model.mass_matrix(sig.qf[sig.qf.shape[0] // 2]))[j, j])
-    starts = _fit_starts(sig)
+    inertia = _link_inertia(sig, joint)
+    starts = _fit_starts(sig, sig.horizon)
     factors = np.asarray(cfg.ee_stiffness_factors)
     grid: list[dict[str, float]] = []
     if effect == "joint_elasticity":

@@ -107,6 +107,24 @@ def fit_transmission(sig: Signals, joint: str) -> dict[str, Any]:
     }
 
 
+def link_started(sig: Signals, eff: Backlash | JointElasticity, joint: str,
+                 link_q: np.ndarray, link_qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every row's plant state for ``eff``, the hidden states a replay starts from.
+
+    The run's low-passed state, with ``joint``'s link side at ``link_q, link_qd`` (rad or m,
+    per row).
+    """
+    plant = cached_plant(sig.nominal.robot, (eff,), sig.dt)
+    m = plant.model
+    link = m.joint(f"{joint}_link").id
+    lq, lv = int(m.jnt_qposadr[link]), int(m.jnt_dofadr[link])
+    rows = sig.qf.shape[0]
+    qpos, qvel = np.zeros((rows, m.nq)), np.zeros((rows, m.nv))
+    qpos[:, plant.qpos_idx], qvel[:, plant.qvel_idx] = sig.qf, sig.qdf
+    qpos[:, lq], qvel[:, lv] = link_q, link_qd
+    return qpos, qvel
+
+
 def link_fit(sig: Signals, joint: str, found: dict[str, Any] | None = None) -> Fit | None:
     """The transmission of ``joint`` as a replayable fit, started from the measured link.
 
@@ -129,16 +147,9 @@ def link_fit(sig: Signals, joint: str, found: dict[str, Any] | None = None) -> F
         eff = JointElasticity(location=joint, stiffness=t["stiffness"],
                               damping=max(t["damping"], 0.0), rotor=rotor)
         names = ("stiffness", "damping", "rotor")
-    plant = cached_plant(sig.nominal.robot, (eff,), sig.dt)
-    m = plant.model
     j = sig.nominal.robot.joint_names.index(joint)
-    link = m.joint(f"{joint}_link").id
-    lq, lv = int(m.jnt_qposadr[link]), int(m.jnt_dofadr[link])
     q, qd, _ = _link_state(sig)
-    qpos = np.zeros((sig.qf.shape[0], m.nq))
-    qvel = np.zeros((sig.qf.shape[0], m.nv))
-    qpos[:, plant.qpos_idx], qvel[:, plant.qvel_idx] = sig.qf, sig.qdf
-    qpos[:, lq], qvel[:, lv] = q[:, j], qd[:, j]
+    qpos, qvel = link_started(sig, eff, joint, q[:, j], qd[:, j])
     params = {k: float(getattr(eff, k)) for k in names}
     hyp = Hypothesis((eff,), label=f"{eff.name}:{joint}", hidden=(qpos, qvel))
     ident = {k: True for k in params}
