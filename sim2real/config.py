@@ -156,8 +156,8 @@ class DiagnosisConfig:
     #: Transmissions seen through ``ee`` (:mod:`simgap.sim2real.ee_side`): at most this many
     #: candidates; ``sign(u)`` smoothed over this share of the torque's s.d. (a convention,
     #: the play's switch sharper than the closed loop's torque changes); the stiffness (or
-    #: width) grid about the regression's value and the damping ratios replayed (a
-    #: geometric grid spanning the regression's typical error, a factor of two, and
+    #: width) grid about the regression's value and the damping ratios tried on the training
+    #: rows (a geometric grid spanning the regression's typical error, a factor of two, and
     #: lightly to critically damped transmissions).
     ee_transmissions: int = 2
     ee_sign_width: float = 0.05

@@ -20,7 +20,8 @@ The pipeline, each stage a function with one data type in and one out:
 5. :func:`score_candidates` (``Run, fits -> list[Scored]``): each replayed open loop on the
    validation windows; one score (:func:`.scoring.score`); supported when its tolerance
    test passes and a replay, residual or kinematic test passes at ``cfg.alpha`` (divided
-   by the number of candidates) with a relevant effect size.
+   by the number of candidates) with a relevant effect size; a transmission proposed from
+   ``ee`` only when its own kinematic test passes.
 6. :func:`select` (``Run, list[Scored] -> Choice``): the best supported candidate, or
    ``none``; the generic residual model (:mod:`.generic`) is scored the same way, and when
    the vocabulary explains less than ``cfg.explained_share`` of what it explains, the
@@ -444,7 +445,10 @@ def _support(run: Run, s: Scored, levels: tuple[float, float], min_gain: float,
             and s.kinematic.drop >= cfg.min_residual_drop):
         ch.append("kinematic")
     s.channels = ch
-    s.supported = (bool(ch) and s.tolerance_p < screen_level
+    # a transmission proposed by ee - FK(q) on the training blocks must show there on the
+    # validation blocks too: a replay alone cannot tell a link's lag from added inertia
+    confirmed = s.fit.mode != "ee_deflection" or "kinematic" in ch
+    s.supported = (confirmed and bool(ch) and s.tolerance_p < screen_level
                    and s.replay.gain >= (cfg.min_replay_gain if floor is None else floor))
     return s
 

@@ -18,11 +18,12 @@ independent observations, as in every other test of the diagnosis). A joint whos
 compliance (or half play) is positive at ``cfg.alpha`` over the number of such tests gets a
 candidate (:func:`ee_fits`): a spring (or a play) replayed with each window's link started
 where the candidate's own parameters put it (the deflection above at the window's first
-row), its stiffness and damping refined on the training windows' replay over a small grid
-about the regression's values. Like a link-side encoder's fit (:mod:`.link_side`), the
-start uses nothing after the window's first row, so it is judged against the nominal model;
-and like an encoder offset measured on ``ee``, it is tested on the validation rows' kinematic
-residual too.
+row), its stiffness and damping refined over a small grid about the regression's values on
+the training rows (their replay and their kinematic residual). Like a link-side encoder's
+fit (:mod:`.link_side`), the start uses nothing after the window's first row, so it is
+judged against the nominal model; and it is supported only when the link lag it implies
+removes the validation rows' kinematic residual too (a replay alone cannot tell a link's
+lag from added inertia).
 """
 
 from __future__ import annotations
@@ -227,15 +228,18 @@ def _candidate(sig: Signals, effect: str, joint: str, p: dict[str, float],
 
 
 def ee_fit(sig: Signals, effect: str, joint: str, found: Deflections) -> Fit:
-    """The spring or play at ``joint`` the regression points to, refined by replay.
+    """The spring or play at ``joint`` the regression points to, refined on the training rows.
 
     A spring's stiffness is searched over ``cfg.ee_stiffness_factors`` times the regression's
     and its damping over ``cfg.elastic_zetas_ee`` damping ratios of the motor mode against
     the link (the rotor from the regression, held where the motor mode stays below
     ``cfg.motor_mode_nyquist`` of the encoder's Nyquist frequency); a play's width over
-    ``cfg.width_grid``. The grid point whose training windows
-    replay best (the diagnosis' metric) is the fit; a parameter is flagged when its grid
-    neighbours replay within ``cfg.width_profile`` of its mean squared error.
+    ``cfg.width_grid``. Both data streams see these parameters: the joints (the training
+    windows' replay, the diagnosis' metric) and ``ee`` (the kinematic residual the lag
+    leaves on the training rows). The fit is the grid point with the smallest product of
+    the two mean squared errors (the sum of their log likelihoods, one weight each: where
+    the replay is flat, ``ee`` decides, and the other way round). A parameter is flagged
+    when its grid neighbours come within ``cfg.width_profile`` of that product.
     """
     cfg = sig.cfg
     i = found.joints.index(joint)
@@ -260,13 +264,17 @@ def ee_fit(sig: Signals, effect: str, joint: str, found: Deflections) -> Fit:
         factors = np.asarray(cfg.width_grid)
         grid = [{"width": w, "rotor": cfg.rotor_fraction * inertia} for w in factors]
         names = ("width", "rotor")
+    rows = np.concatenate([r for r in pieces(sig, sig.train) if r[-1] < sig.ee_res.shape[0]])
     mse = []
     for p in grid:
         try:
             _, hyp = _candidate(sig, effect, joint, p, found)
-            mse.append(float(np.mean(metric_errors(sig, hyp, starts, sig.horizon) ** 2)))
+            replay = float(np.mean(metric_errors(sig, hyp, starts, sig.horizon) ** 2))
         except ValueError:  # a spring too stiff for the step
             mse.append(np.inf)
+            continue
+        left = kinematic_rows(sig, None, _shift(sig, effect, joint, p, found))
+        mse.append(replay * float(np.mean(left[rows] ** 2)))
     best = int(np.argmin(mse))
     p = grid[best]
     eff, hyp = _candidate(sig, effect, joint, p, found)
@@ -302,8 +310,13 @@ def ee_fit(sig: Signals, effect: str, joint: str, found: Deflections) -> Fit:
 
 def ee_shift(sig: Signals, fit: Fit, found: Deflections) -> np.ndarray:
     """What ``fit``'s link lag moves the end effector by from ``FK(q)``: (T + 1, 3), m."""
-    joint = fit.candidate.location
-    lag = link_lag(sig, fit.candidate.effect, joint, fit.parameters, found)
+    return _shift(sig, fit.candidate.effect, fit.candidate.location, fit.parameters, found)
+
+
+def _shift(sig: Signals, effect: str, joint: str, p: dict[str, float], found: Deflections,
+           ) -> np.ndarray:
+    """:func:`ee_shift` of the effect at parameters ``p``."""
+    lag = link_lag(sig, effect, joint, p, found)
     q = sig.dataset.q.copy()
     j = sig.nominal.robot.joint_names.index(joint)
     q[:lag.size, j] -= lag

@@ -102,3 +102,28 @@ def test_diagnose_names_the_spring_over_the_offset_it_resembles():
                               rate=500.0))
     out = diagnose(bias)
     assert (out["effect"], out["location"]) == ("sensor_bias", "q3")
+
+
+def test_a_transmission_from_ee_needs_its_own_kinematic_test(spring_run):
+    """A candidate proposed by ``ee - FK(q)`` is supported only when that residual confirms
+    it on the validation blocks; a replay alone cannot tell a link's lag from added inertia
+    (the same replay supports a candidate proposed by the torque residual)."""
+    from dataclasses import replace
+    from types import SimpleNamespace
+
+    from simgap.sim2real.config import DiagnosisConfig
+    from simgap.sim2real.diagnose import Scored, _support
+    from simgap.sim2real.scoring import ReplayTest, ResidualTest
+
+    fit = ee_fits(spring_run, exclude=set())[0][0][0]
+    run = SimpleNamespace(cfg=DiagnosisConfig())
+    replay = ReplayTest(gap=0.1, reference_gap=1.0, t=9.0, p=1e-9)
+    confirmed, failed = ResidualTest(0.8, 6.0, 1e-9, 5.0), ResidualTest(0.1, 0.5, 0.3, 5.0)
+
+    def supported(f, kinematic):
+        s = Scored(f, replay, 0.1, kinematic=kinematic, tolerance_p=0.0)
+        return _support(run, s, (0.01, 0.01), 0.1).supported
+
+    assert supported(fit, confirmed)
+    assert not supported(fit, failed) and not supported(fit, None)
+    assert supported(replace(fit, mode="preroll"), failed)
