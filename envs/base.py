@@ -1,14 +1,17 @@
 """``SimgapEnv``: the thin Gymnasium layer over a :class:`~simgap.models.effects.Plant`.
 
 Also holds the array helpers the tasks share with the batched vector env: every function
-here takes arrays with any leading batch shape (``(..., n)``) and never loops over joints.
+here takes arrays with any leading batch shape (``(..., n)``) and never loops over joints;
+and :func:`reader`, a single env's cheap way to read a few ``MjData`` numbers.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
-from collections.abc import Mapping, Sequence
+import operator
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, TypeVar
 
 import gymnasium as gym
@@ -59,6 +62,21 @@ def make_config(default: ConfigT, config: ConfigT | Mapping[str, Any] | None) ->
     raise ValueError(
         f"config must be None, a {type(default).__name__} or a mapping, got {type(config).__name__}"
     )
+
+
+def reader(array: np.ndarray, index: Sequence[int]) -> Callable[[], tuple[Any, ...]]:
+    """A function returning ``array.flat[index]`` now, as a tuple of Python numbers.
+
+    One C-level gather from a live view of ``array`` (1-D, or C-contiguous; e.g. an
+    ``MjData`` field), with no NumPy call: the cheap way to read a few numbers per step.
+    """
+    view = memoryview(array)
+    if array.ndim != 1:
+        view = view.cast("B").cast(array.dtype.char)  # raises unless C-contiguous
+    if len(index) == 1:  # itemgetter of one index gives the item, not a tuple
+        i = int(index[0])
+        return lambda: (view[i],)
+    return functools.partial(operator.itemgetter(*index), view)
 
 
 def shrink_ranges(low: np.ndarray, high: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
@@ -154,9 +172,12 @@ class SimgapEnv(gym.Env, gym.utils.EzPickle):
         self._action = np.zeros(nu)
         self._u = np.zeros(nu)
         self._ee_xpos = self.data.xpos[self.model.body(robot.ee_bodies[0]).id]  # live view
-        self._warnings = self.data.warning.number  # live view of MuJoCo's warning counters
+        # MuJoCo's counters of the warnings that mean divergence, read live
+        self._read_bad = reader(self.data.warning.number, [_W_QPOS, _W_QVEL, _W_QACC])
         self._qpos, self._qvel = self.data.qpos, self.data.qvel
         self._qpos_idx, self._qvel_idx = self.plant.qpos_idx, self.plant.qvel_idx
+        self._read_q = reader(self.data.qpos, self._qpos_idx.tolist())
+        self._read_qd = reader(self.data.qvel, self._qvel_idx.tolist())
         self._measure_hooks = tuple(
             rt for rt in self.plant.runtimes if type(rt).measure is not EffectRuntime.measure
         )
@@ -173,16 +194,20 @@ class SimgapEnv(gym.Env, gym.utils.EzPickle):
             ValueError: for a wrong shape or a NaN/inf entry.
 
         """
-        if type(action) is np.ndarray and action.dtype.kind == "f":
-            a = action
-        else:
-            a = np.asarray(action, dtype=np.float64)
-        if a.shape != self._action_shape:
-            raise ValueError(f"action must have shape {self._action_shape}, got {a.shape}")
-        if not math.isfinite(a @ a) and not np.isfinite(a).all():
-            raise ValueError(f"action must be finite, got {a}")
-        # One cast-and-clip into the float64 buffer (np.clip costs twice as much).
-        return np.minimum(np.maximum(a, -1.0, out=self._action), 1.0, out=self._action)
+        if type(action) is not np.ndarray or action.dtype.kind != "f":
+            action = np.asarray(action, dtype=np.float64)
+        if action.shape != self._action_shape:
+            raise ValueError(f"action must have shape {self._action_shape}, got {action.shape}")
+        # On Python floats, in C: the sum is finite unless an entry is not (or it overflows:
+        # then look at each), and min and max say whether to clip.
+        values = action.tolist()
+        if not math.isfinite(sum(values)) and not np.isfinite(action).all():
+            raise ValueError(f"action must be finite, got {action}")
+        a = self._action
+        a[:] = action  # cast into the float64 buffer, and clip it there if need be
+        if min(values) < -1.0 or max(values) > 1.0:
+            np.minimum(np.maximum(a, -1.0, out=a), 1.0, out=a)
+        return a
 
     def _apply_action(self, action: np.ndarray) -> bool:
         """Step the plant ``frame_skip`` times with torques ``action * effort``.
@@ -194,8 +219,7 @@ class SimgapEnv(gym.Env, gym.utils.EzPickle):
         np.multiply(action, self._effort, out=self._u)
         self.plant.step(self._u, self.frame_skip)
         mujoco.mj_kinematics(self.model, self.data)  # body positions of the new state
-        w = self._warnings
-        n_bad = int(w[_W_QPOS]) + int(w[_W_QVEL]) + int(w[_W_QACC])
+        n_bad = sum(self._read_bad())
         if n_bad != self._n_bad:
             self._n_bad = n_bad
             return True
@@ -209,13 +233,19 @@ class SimgapEnv(gym.Env, gym.utils.EzPickle):
             q, qd = rt.measure(q, qd)
         return q, qd
 
+    def _measure_floats(self) -> tuple[Sequence[float], Sequence[float]]:
+        """:meth:`_measure` as Python floats: no NumPy call unless an effect's hook measures."""
+        if self._measure_hooks:
+            q, qd = self._measure()
+            return q.tolist(), qd.tolist()
+        return self._read_q(), self._read_qd()
+
     def _reset_state(self, q: np.ndarray, qd: np.ndarray) -> None:
         """Reset MuJoCo data and the effects, then set the controlled joints to ``q, qd``."""
         mujoco.mj_resetData(self.model, self.data)
         self.plant.set_state(q, qd)  # also aligns backlash link sides; calls mj_forward
         self.plant.reset(self.np_random)
-        w = self._warnings
-        self._n_bad = int(w[_W_QPOS]) + int(w[_W_QVEL]) + int(w[_W_QACC])
+        self._n_bad = sum(self._read_bad())
 
     def _markers(self) -> tuple[tuple[np.ndarray, float, tuple[float, float, float, float]], ...]:
         """Marker spheres the task draws (targets, reference points)."""

@@ -4,17 +4,94 @@
 joint on the ``wheel_slip`` plant) and maps external forces into the seed's coordinates;
 :class:`PadContacts` reads the box's contact wrenches on the palms (the seed's tactile
 skin) and whether the box is held or on the floor.
+
+Their math is written over *columns*: each number is one per env, a Python float for the
+single env or an ``(n,)`` array for the batched one, and the few ops beyond ``+ - * /`` and
+comparisons come from a namespace, :data:`SCALAR` or :data:`ARRAYS`. The same body then
+gives the same bits in both (each op is IEEE exact, or one and the same function per env)
+and one env pays no NumPy call per op.
 """
 
 from __future__ import annotations
 
 import math
+import operator
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from simgap.models.omni_dual_arm.mjcf import BASE_JOINTS
 from simgap.models.omni_dual_arm.robot import ARM_JOINTS, OmniDualArmRobot
+
+
+class ScalarOps:
+    """The number ops of a column formula on Python floats (one env)."""
+
+    sqrt = staticmethod(math.sqrt)
+    copysign = staticmethod(math.copysign)
+    not_ = staticmethod(operator.not_)
+
+    @staticmethod
+    def any(c: bool) -> bool:
+        """Whether ``c`` holds (for the env)."""
+        return c
+
+    @staticmethod
+    def mask(c: bool, xs: list[float]) -> list[float]:
+        """The columns ``xs`` where ``c`` holds, else 0.0."""
+        return xs if c else [0.0] * len(xs)
+
+    @staticmethod
+    def unit(x: float, y: float) -> tuple[float, float]:
+        """``(x, y) / |(x, y)|``; ``(1, 0)`` for a zero vector (as ``atan2(0, 0) = 0``)."""
+        h = math.sqrt(x * x + y * y)
+        return (x / h, y / h) if h != 0.0 else (1.0, 0.0)
+
+    @staticmethod
+    def per_row(fn: Callable[..., float], *cols: float) -> float:
+        """``fn`` of the env's numbers (for a function that is not IEEE exact)."""
+        return fn(*cols)
+
+
+class ArrayOps:
+    """The same ops on ``(n,)`` arrays: element for element the bits of :class:`ScalarOps`."""
+
+    sqrt = staticmethod(np.sqrt)
+    copysign = staticmethod(np.copysign)
+    not_ = staticmethod(np.logical_not)
+
+    @staticmethod
+    def any(c: np.ndarray) -> bool:
+        """Whether ``c`` holds for any env."""
+        return bool(c.any())
+
+    @staticmethod
+    def mask(c: np.ndarray, xs: list[Any]) -> list[Any]:
+        """The columns ``xs`` where ``c`` holds, else 0.0, per env."""
+        return xs if c.all() else [np.where(c, x, 0.0) for x in xs]
+
+    @staticmethod
+    def unit(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(x, y) / |(x, y)|`` per env; ``(1, 0)`` for a zero vector."""
+        h = np.sqrt(x * x + y * y)
+        zero = h == 0.0
+        if zero.any():
+            x, y, h = np.where(zero, 1.0, x), np.where(zero, 0.0, y), np.where(zero, 1.0, h)
+        return x / h, y / h
+
+    @staticmethod
+    def per_row(fn: Callable[..., float], *cols: np.ndarray) -> np.ndarray:
+        """``fn`` called once per env on Python floats, as :class:`ScalarOps` calls it."""
+        rows = zip(*(c.tolist() for c in cols), strict=True)
+        return np.array([fn(*row) for row in rows], dtype=float)
+
+
+#: The ops of one env (Python floats) and of a batch (``(n,)`` arrays).
+SCALAR, ARRAYS = ScalarOps(), ArrayOps()
+#: A column formula's numbers: Python floats, or ``(n,)`` arrays (e.g. rows of a ``(k, n)``).
+Cols = Sequence[Any]
 
 
 class BaseState:
@@ -41,6 +118,9 @@ class BaseState:
             self.base_dofs = model.jnt_dofadr[ids]
         self.arm_dofs = model.jnt_dofadr[[model.joint(n).id for n in ARM_JOINTS]]
         self._qfrc = np.zeros(model.nv)
+        self._xfrc = data.xfrc_applied  # a live view
+        self._xfrc_bytes = memoryview(self._xfrc).cast("B")
+        self._no_xfrc = bytes(self._xfrc_bytes.nbytes)
 
     def set(self, pose: np.ndarray) -> None:
         """Put the trunk at ``(x, y, yaw)`` (m, rad), at rest, on the floor."""
@@ -66,24 +146,28 @@ class BaseState:
         p, r = self.data.xpos[self.trunk], self.data.xmat[self.trunk]
         return np.array([p[0], p[1], math.atan2(r[3], r[0])])
 
-    def twist(self, qvel: np.ndarray, rot: np.ndarray) -> np.ndarray:
-        """``V_c = (v_x, v_y, w_z)`` in C (m/s, rad/s) of ``n`` envs: ``(n, 3)``.
+    def twist(self, rot: Cols, v: Cols) -> tuple[Any, Any, Any]:
+        """``V_c = (v_x, v_y, w_z)`` in C (m/s, rad/s), as columns (see the module).
 
         From the base joints' velocities (current after a step, unlike ``cvel``): the world
         velocity of C's origin (planar slides, or the free joint's linear part) rotated
         into C, and the yaw rate (the hinge, or the free joint's body-frame z rate).
 
         Args:
-            qvel: ``(n, nv)`` joint velocities.
-            rot: the trunk's axes in the world, ``(n, 3, 3)``.
+            rot: the trunk's ``xmat`` (9, row major: C's axes are its columns).
+            v: ``qvel`` at :attr:`base_dofs` (3 planar or 6 free).
 
         """
-        v = qvel[:, self.base_dofs]
-        lin = v[:, :3] if self.free else np.concatenate([v[:, :2], np.zeros((v.shape[0], 1))],
-                                                        axis=1)
-        out = rotate_back(rot, lin)
-        out[:, 2] = v[:, 5] if self.free else v[:, 2]
-        return out
+        r00, r01, _, r10, r11, _, r20, r21, _ = rot
+        if self.free:
+            lx, ly, lz, _, _, wz = v
+            return r00 * lx + r10 * ly + r20 * lz, r01 * lx + r11 * ly + r21 * lz, wz
+        lx, ly, wz = v
+        return r00 * lx + r10 * ly, r01 * lx + r11 * ly, wz
+
+    def pushed(self) -> bool:
+        """Whether ``xfrc_applied`` has any bit set (else :meth:`push_force` is 0); in C."""
+        return self._xfrc_bytes.tobytes() != self._no_xfrc
 
     def push_force(self, bodies: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The seed's ``G^T F^E`` (17,) of ``xfrc_applied`` on ``bodies``, and those wrenches.
@@ -92,10 +176,10 @@ class BaseState:
         seed's wheels have no such freedom).
         """
         d = self.data
-        wrench = d.xfrc_applied[bodies]  # fancy indexing copies
-        pushed = np.flatnonzero(wrench.any(axis=1))
-        if pushed.size == 0:
+        wrench = self._xfrc[bodies]  # fancy indexing copies
+        if not wrench.any():
             return np.zeros(17), wrench
+        pushed = np.flatnonzero(wrench.any(axis=1))
         qfrc = self._qfrc
         qfrc[:] = 0.0
         mujoco.mj_comPos(self.model, d)  # the Jacobians of the state after the step
@@ -115,22 +199,6 @@ class BaseState:
         out[:3] = p[0] * planar[0] + p[1] * planar[1] + p[2] * yaw  # P^T (f_x, f_y, m_z)
         out[3:] = qfrc[self.arm_dofs]
         return out, wrench
-
-
-def rotate(m: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``m @ v`` over leading axes (``m``: ``(..., 3, 3)``, ``v``: ``(..., 3)``).
-
-    Written out element by element so that every row's result is the same bits whatever
-    the batch size (NumPy's einsum and matmul pick their inner loop by shape).
-    """
-    return (m[..., :, 0] * v[..., None, 0] + m[..., :, 1] * v[..., None, 1]
-            + m[..., :, 2] * v[..., None, 2])
-
-
-def rotate_back(m: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``m^T @ v`` over leading axes, as :func:`rotate`."""
-    return (m[..., 0, :] * v[..., None, 0] + m[..., 1, :] * v[..., None, 1]
-            + m[..., 2, :] * v[..., None, 2])
 
 
 def add_pad_sensors(spec: mujoco.MjSpec) -> None:
@@ -167,6 +235,36 @@ class PadContacts:
         self.tools = np.array([model.body("ee_left").id, model.body("ee_right").id])
         adr = [int(model.sensor(f"box_{g}").adr[0]) for g in ("pad_left", "pad_right", "floor")]
         self.pad_adr, self.floor_adr = np.array(adr[:2]), adr[2]
+        #: flat indices into ``sensordata``, ``xpos``, ``xmat`` of both palms' :meth:`columns`
+        self.sensor_ix = (self.pad_adr[:, None] + np.arange(10)).ravel()
+        self.pos_ix = (3 * self.tools[:, None] + np.arange(3)).ravel()
+        self.mat_ix = (9 * self.tools[:, None] + np.arange(9)).ravel()
+
+    @staticmethod
+    def columns(ops: Any, sensor: Cols, pos: Cols, mat: Cols) -> tuple[list[Any], Any]:
+        """One palm's 6 wrench columns (force, torque in its tool frame) and ``found``.
+
+        No contact, no wrench (0.0); nothing to compute when no env has one.
+
+        Args:
+            ops: :data:`SCALAR` or :data:`ARRAYS`.
+            sensor: its sensor's 10 numbers (found, world force, torque, point).
+            pos: its tool body's ``xpos`` (3).
+            mat: its tool body's ``xmat`` (9, row major).
+
+        """
+        found = sensor[0] > 0
+        if not ops.any(found):  # nothing to compute
+            return ops.mask(found, [0.0] * 6), found
+        _, fx, fy, fz, tx, ty, tz, px, py, pz = sensor
+        ax, ay, az = px - pos[0], py - pos[1], pz - pos[2]
+        # the torque about the tool origin: torque + arm x force
+        mx, my, mz = tx + (ay * fz - az * fy), ty + (az * fx - ax * fz), tz + (ax * fy - ay * fx)
+        m00, m01, m02, m10, m11, m12, m20, m21, m22 = mat
+        wrench = [m00 * fx + m10 * fy + m20 * fz, m01 * fx + m11 * fy + m21 * fz,
+                  m02 * fx + m12 * fy + m22 * fz, m00 * mx + m10 * my + m20 * mz,
+                  m01 * mx + m11 * my + m21 * mz, m02 * mx + m12 * my + m22 * mz]
+        return ops.mask(found, wrench), found
 
     def read(self, sensordata: np.ndarray, xpos: np.ndarray, xmat: np.ndarray,
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -181,17 +279,10 @@ class PadContacts:
             xmat: body orientations ``(n, nbody, 9)``.
 
         """
-        cols = self.pad_adr[:, None] + np.arange(10)  # found, force, torque, pos
-        raw = sensordata[:, cols]  # (n, 2, 10)
-        force, torque, point = raw[..., 1:4], raw[..., 4:7], raw[..., 7:10]
-        arm = point - xpos[:, self.tools]
-        ax, ay, az = arm[..., 0], arm[..., 1], arm[..., 2]
-        fx, fy, fz = force[..., 0], force[..., 1], force[..., 2]
-        moment = torque + np.stack([ay * fz - az * fy, az * fx - ax * fz, ax * fy - ay * fx],
-                                   axis=-1)  # arm x force (np.cross costs 20 us here)
-        rot = xmat[:, self.tools].reshape(-1, 2, 3, 3)
-        pads = np.concatenate([rotate_back(rot, force), rotate_back(rot, moment)], axis=2)
-        found = raw[..., 0] > 0
-        pads *= found[..., None]  # no contact, no wrench
-        return (pads.reshape(-1, 12), found[:, 0] & found[:, 1],
+        n = sensordata.shape[0]
+        sens = sensordata[:, self.sensor_ix].T
+        pos, mat = xpos.reshape(n, -1)[:, self.pos_ix].T, xmat.reshape(n, -1)[:, self.mat_ix].T
+        left, found_l = self.columns(ARRAYS, sens[:10], pos[:3], mat[:9])
+        right, found_r = self.columns(ARRAYS, sens[10:], pos[3:], mat[9:])
+        return (np.array(left + right).T, found_l & found_r,
                 sensordata[:, self.floor_adr] > 0)

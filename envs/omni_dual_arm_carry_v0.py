@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -11,13 +12,14 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from simgap.envs.base import SimgapEnv, make_config
+from simgap.envs.base import SimgapEnv, make_config, reader
 from simgap.envs.omni_base import (
+    ARRAYS,
+    SCALAR,
     BaseState,
+    Cols,
     PadContacts,
     add_pad_sensors,
-    rotate,
-    rotate_back,
 )
 from simgap.models.effects.base import Effect
 from simgap.models.effects.contact import Contact
@@ -31,6 +33,8 @@ HOME = (-1.5825, 1.6944, 1.5855, -2.5531, -0.2158, 2.5284, -1.2516,
         0.0531, -0.0106, 0.0661, -2.4299, -1.4805, 1.4927, 2.2009)
 #: Contact bits: the box touches the pads and the floor, nothing else.
 BOX_BIT = 4
+#: The push observation when nothing pushes.
+NO_PUSH = (0.0,) * 17
 
 
 @dataclass(frozen=True)
@@ -79,15 +83,15 @@ class CarryConfig:
             raise ValueError(f"home must be 14 finite arm angles (rad), got {self.home}")
 
 
-def wrap(angle: np.ndarray) -> np.ndarray:
-    """Angles wrapped to [-pi, pi)."""
-    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+def heading_error(goal: float, y: float, x: float) -> float:
+    """``|wrap(goal - atan2(y, x))|`` (rad) of one env: wrapped to [-pi, pi), then its size."""
+    return abs((goal - math.atan2(y, x) + math.pi) % (2 * math.pi) - math.pi)
 
 
 class CarryTask:
-    """OmniDualArmCarry's per-task math on arrays with any leading batch shape.
+    """OmniDualArmCarry's per-task math, on one env's numbers or on ``(n,)`` arrays.
 
-    Distances are ``(...)`` in m, heading errors ``(...)`` in rad.
+    Distances are in m, heading errors in rad; actions are ``(17,)`` or ``(n, 17)``.
     """
 
     def __init__(self, config: CarryConfig) -> None:
@@ -105,9 +109,27 @@ class CarryTask:
         psi = rng.uniform(-self.config.goal_heading, self.config.goal_heading, n)
         return np.stack([r * np.cos(phi), r * np.sin(phi), psi], axis=-1)
 
+    @staticmethod
+    def goal_row(goal: np.ndarray) -> tuple[float, float, float, float, float]:
+        """``(x, y, heading, cos heading, sin heading)``: the goal :class:`CarryObserver` reads."""
+        x, y, h = (float(v) for v in goal)
+        return x, y, h, math.cos(h), math.sin(h)
+
     def at_goal(self, dist: np.ndarray, heading: np.ndarray) -> np.ndarray:
         """Within ``success_tol`` (m) and ``heading_tol`` (rad)."""
         return (dist < self.config.success_tol) & (heading < self.config.heading_tol)
+
+    @staticmethod
+    def ctrl_cost(action: np.ndarray) -> Any:
+        """``|a|^2`` of an action ``(17,)`` (a float) or of each row of ``(n, 17)``.
+
+        ``math.fsum`` of the squares: correctly rounded, so one env and a batch's row give
+        the same bits (and no BLAS call, dear in a single step).
+        """
+        if action.ndim == 1:
+            a = action.tolist()
+            return math.fsum(map(operator.mul, a, a))
+        return np.array([math.fsum(map(operator.mul, a, a)) for a in action.tolist()])
 
     def reward(self, dist: np.ndarray, heading: np.ndarray, action: np.ndarray, held: np.ndarray,
                dropped: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -116,23 +138,28 @@ class CarryTask:
         terms = {
             "reward_dist": -cfg.w_dist * dist,
             "reward_heading": -cfg.w_heading * heading,
-            "reward_ctrl": -cfg.w_ctrl * np.vecdot(action, action),
+            "reward_ctrl": -cfg.w_ctrl * self.ctrl_cost(action),
             "reward_success": cfg.w_success * (self.at_goal(dist, heading) & held),
             "reward_drop": -cfg.w_drop * dropped,
         }
-        total = sum(terms[k] for k in REWARD_TERMS)
+        total = (0 + terms["reward_dist"] + terms["reward_heading"] + terms["reward_ctrl"]
+                 + terms["reward_success"] + terms["reward_drop"])  # sum(), in REWARD_TERMS order
         return total, terms
 
 
 class CarryObserver:
-    """OmniDualArmCarry's observation of ``n`` envs' MuJoCo arrays.
+    """OmniDualArmCarry's observation, one formula for the single and the batched env.
 
-    One implementation for the single env (``n = 1``, views of its ``MjData``) and the
-    batched one (the batch's bound rows).
+    :meth:`columns` is written over columns (see :mod:`simgap.envs.omni_base`): the single
+    env (:meth:`observe`) runs it on Python floats read from its ``MjData``, the batched
+    one (``__call__``) on the batch's ``(n,)`` columns, with the same bits per env.
 
     Positions are those of the state after the step; the palms' wrenches come from the
     contact sensors of the step's last substep (:class:`~simgap.envs.omni_base.PadContacts`).
     """
+
+    #: the MjData fields :meth:`columns` reads, in its argument order
+    FIELDS = ("xpos", "xmat", "xquat", "qvel", "sensordata")
 
     def __init__(self, model: mujoco.MjModel, base: BaseState, slices: dict[str, slice],
                  config: CarryConfig) -> None:
@@ -142,76 +169,114 @@ class CarryObserver:
         self.trunk, self.box = base.trunk, model.body("box").id
         box = model.joint("box")
         self.box_dofs = np.arange(int(box.dofadr[0]), int(box.dofadr[0]) + 6)
+        bodies = (self.trunk, self.box, *self.pads.tools.tolist())  # trunk, box, tools
 
-    def __call__(self, xpos: np.ndarray, xmat: np.ndarray, qvel: np.ndarray,
-                 wheel_rates: np.ndarray, sensordata: np.ndarray, q: np.ndarray,
-                 qd: np.ndarray, goal: np.ndarray, push: np.ndarray) -> tuple[np.ndarray, ...]:
-        """``(obs (n, n_obs), dist, heading, held, dropped)`` (each ``(n,)``).
+        def flat(width: int, ids: Sequence[int]) -> list[int]:
+            return [width * i + k for i in ids for k in range(width)]
+
+        #: flat indices into :attr:`FIELDS` of :meth:`columns`' inputs
+        self.index = (flat(3, bodies), flat(9, bodies), flat(4, bodies[:2]),
+                      [*self.box_dofs.tolist(), *base.base_dofs.tolist()],
+                      [*self.pads.sensor_ix.tolist(), self.pads.floor_adr])
+        order = [*slices]  # the obs: [head, wheel_rates, q, qd, tail, push]
+        assert order == ["base_xy", "base_heading", "base_twist", "wheel_rates", "q", "qd",
+                         "box_pos", "box_quat", "box_twist", "goal", "pads", "push"], order
+        d = base.data  # the single env reads its MjData with C gathers from live views
+        self._readers = tuple(reader(getattr(d, f), ix)
+                              for f, ix in zip(self.FIELDS, self.index, strict=True))
+        self._read_wheels = reader(d.actuator_velocity, [0, 1, 2])
+
+    def columns(self, ops: Any, pos: Cols, mat: Cols, quat: Cols, vel: Cols, sens: Cols,
+                goal: Cols) -> tuple[list[Any], list[Any], Any, Any, Any, Any]:
+        """``(head, tail, dist, heading, held, dropped)`` columns of the observation.
+
+        ``head`` and ``tail`` are the observation's computed parts (``base_xy`` to
+        ``base_twist``, ``box_pos`` to ``pads``); the arm joints, wheel rates and pushes
+        are copied in as they are.
 
         Args:
-            xpos: body positions ``(n, nbody, 3)``.
-            xmat: body orientations ``(n, nbody, 9)``.
-            qvel: joint velocities ``(n, nv)``.
+            ops: :data:`~simgap.envs.omni_base.SCALAR` or :data:`~simgap.envs.omni_base.ARRAYS`.
+            pos: ``xpos`` of trunk, box, left and right tool (12).
+            mat: ``xmat`` of the same bodies (36, row major).
+            quat: ``xquat`` of trunk and box (8).
+            vel: ``qvel`` of the box's free joint (world linear, body angular) and the base.
+            sens: both palms' contact sensors (2 x 10) and the floor's ``found``.
+            goal: :meth:`CarryTask.goal_row`.
+
+        """
+        ox, oy, oz, bx, by, bz = pos[:6]
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = mat[:9]  # C's axes are the columns
+        b00, b01, b02, b10, b11, b12, b20, b21, b22 = mat[9:18]
+        cw, cx, cy, cz, bw, bqx, bqy, bqz = quat
+        vx, vy, vz, wx, wy, wz = vel[:6]
+        gx, gy, gh, gc, gs = goal
+        # the box's orientation in C: conj(q_C) q_box, the sign making w >= 0
+        qw, qx = cw * bw + cx * bqx + cy * bqy + cz * bqz, cw * bqx - cx * bw - cy * bqz + cz * bqy
+        qy, qz = cw * bqy + cx * bqz - cy * bw - cz * bqx, cw * bqz - cx * bqy + cy * bqx - cz * bw
+        sign = ops.copysign(1.0, qw)
+        # the box's angular velocity in the world, R_box w
+        ax, ay, az = (b00 * wx + b01 * wy + b02 * wz, b10 * wx + b11 * wy + b12 * wz,
+                      b20 * wx + b21 * wy + b22 * wz)
+        dx, dy, dz = bx - ox, by - oy, bz - oz
+        ex, ey = gx - ox, gy - oy
+        cb, sb = ops.unit(b00, b10)  # the box's heading
+        hc, hs = ops.unit(r00, r10)  # the trunk's
+        left, found_l = self.pads.columns(ops, sens[:10], pos[6:9], mat[18:27])
+        right, found_r = self.pads.columns(ops, sens[10:20], pos[9:12], mat[27:36])
+        head = [ox, oy, hc, hs, *self.base.twist(mat[:9], vel[6:])]
+        tail = [r00 * dx + r10 * dy + r20 * dz, r01 * dx + r11 * dy + r21 * dz,
+                r02 * dx + r12 * dy + r22 * dz,  # box_pos
+                qw * sign, qx * sign, qy * sign, qz * sign,  # box_quat
+                r00 * vx + r10 * vy + r20 * vz, r01 * vx + r11 * vy + r21 * vz,
+                r02 * vx + r12 * vy + r22 * vz,  # box_twist: linear, angular velocity in C
+                r00 * ax + r10 * ay + r20 * az, r01 * ax + r11 * ay + r21 * az,
+                r02 * ax + r12 * ay + r22 * az,
+                r00 * ex + r10 * ey, r01 * ex + r11 * ey,  # goal in C; cos, sin of (goal - box)
+                gc * cb + gs * sb, gs * cb - gc * sb, *left, *right]
+        fx, fy = gx - bx, gy - by
+        dropped = (sens[20] > 0) | (bz < self.config.drop_height)
+        return (head, tail, ops.sqrt(fx * fx + fy * fy), ops.per_row(heading_error, gh, b10, b00),
+                found_l & found_r & ops.not_(dropped), dropped)
+
+    def observe(self, q: Cols, qd: Cols, push: Cols, goal: Cols
+                ) -> tuple[list[float], float, float, bool, bool]:
+        """The single env's ``(obs, dist, heading, held, dropped)`` from its ``MjData``.
+
+        ``obs`` is a list of floats, for the caller to check and make an array of.
+
+        Args:
+            q: the arm joint readings (14 floats).
+            qd: their rates (14 floats).
+            push: the seed's ``G^T F^E`` of the pushes (17 floats).
+            goal: :meth:`CarryTask.goal_row`.
+
+        """
+        cols = [read() for read in self._readers]
+        head, tail, dist, heading, held, dropped = self.columns(SCALAR, *cols, goal)
+        return [*head, *self._read_wheels(), *q, *qd, *tail, *push], dist, heading, held, dropped
+
+    def __call__(self, fields: Sequence[np.ndarray], wheel_rates: np.ndarray, q: np.ndarray,
+                 qd: np.ndarray, goal: np.ndarray, push: np.ndarray) -> tuple[np.ndarray, ...]:
+        """``(obs (n, n_obs), dist, heading, held, dropped)`` (each ``(n,)``) of ``n`` envs.
+
+        Args:
+            fields: the ``n`` envs' :attr:`FIELDS`, e.g. ``xpos`` ``(n, nbody, 3)``.
             wheel_rates: ``(n, 3)``.
-            sensordata: ``(n, nsensordata)``.
             q: arm joint readings ``(n, 14)``.
             qd: their rates ``(n, 14)``.
-            goal: ``(n, 3)``.
+            goal: ``(n, 5)`` rows of :meth:`CarryTask.goal_row`.
             push: ``(n, 17)``, the seed's ``G^T F^E`` of the pushes.
 
         """
-        s, n = self.slices, xpos.shape[0]
-        obs = np.empty((n, self.size))
-        origin = xpos[:, self.trunk]
-        rot_c = xmat[:, self.trunk].reshape(n, 3, 3)
-        box_rot = xmat[:, self.box].reshape(n, 3, 3)
-        box_xyz = xpos[:, self.box]
-        vel = qvel[:, self.box_dofs]  # world linear, body angular
-        # box position, its linear and angular velocity and the goal offset, into C at once
-        vecs = np.zeros((n, 4, 3))
-        vecs[:, 0] = box_xyz - origin
-        vecs[:, 1] = vel[:, :3]
-        vecs[:, 2] = rotate(box_rot, vel[:, 3:])
-        vecs[:, 3, :2] = goal[:, :2] - origin[:, :2]
-        in_c = rotate_back(rot_c[:, None], vecs)  # (n, 4, 3)
-        heading = np.arctan2(rot_c[:, 1, 0], rot_c[:, 0, 0])
-        box_heading = np.arctan2(box_rot[:, 1, 0], box_rot[:, 0, 0])
-        rel = goal[:, 2] - box_heading
-        pads, held, on_floor = self.pads.read(sensordata, xpos, xmat)
-        obs[:, s["base_xy"]] = origin[:, :2]
-        obs[:, s["base_heading"]] = np.stack([np.cos(heading), np.sin(heading)], axis=1)
-        obs[:, s["base_twist"]] = self.base.twist(qvel, rot_c)
-        obs[:, s["wheel_rates"]] = wheel_rates
-        obs[:, s["q"]], obs[:, s["qd"]] = q, qd
-        obs[:, s["box_pos"]] = in_c[:, 0]
-        rel_rot = np.stack([rotate_back(rot_c, box_rot[:, :, k]) for k in range(3)], axis=2)
-        obs[:, s["box_quat"]] = _quat(rel_rot)
-        twist = s["box_twist"].start
-        obs[:, twist:twist + 3], obs[:, twist + 3:twist + 6] = in_c[:, 1], in_c[:, 2]
-        g = s["goal"].start
-        obs[:, g:g + 2] = in_c[:, 3, :2]
-        obs[:, g + 2:g + 4] = np.stack([np.cos(rel), np.sin(rel)], axis=1)
-        obs[:, s["pads"]], obs[:, s["push"]] = pads, push
-        dist = np.hypot(goal[:, 0] - box_xyz[:, 0], goal[:, 1] - box_xyz[:, 1])
-        heading_err = np.abs(wrap(rel))
-        dropped = on_floor | (box_xyz[:, 2] < self.config.drop_height)
-        return obs, dist, heading_err, held & ~dropped, dropped
-
-
-def _quat(rot: np.ndarray) -> np.ndarray:
-    """Unit quaternions ``(n, 4)`` (w, x, y, z; w >= 0) of rotation matrices ``(n, 3, 3)``.
-
-    Each component's magnitude from the diagonal, the vector part's signs from the
-    off-diagonal differences (exact for rotations; no branch per env).
-    """
-    m = rot
-    d0, d1, d2 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
-    q = 0.5 * np.sqrt(np.maximum(0.0, np.stack([1 + d0 + d1 + d2, 1 + d0 - d1 - d2,
-                                                1 - d0 + d1 - d2, 1 - d0 - d1 + d2], axis=1)))
-    q[:, 1] = np.copysign(q[:, 1], m[:, 2, 1] - m[:, 1, 2])
-    q[:, 2] = np.copysign(q[:, 2], m[:, 0, 2] - m[:, 2, 0])
-    q[:, 3] = np.copysign(q[:, 3], m[:, 1, 0] - m[:, 0, 1])
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
+        n = q.shape[0]
+        cols = [f.reshape(n, -1)[:, ix].T for f, ix in zip(fields, self.index, strict=True)]
+        head, tail, dist, heading, held, dropped = self.columns(ARRAYS, *cols, goal.T)
+        s, obs = self.slices, np.empty((n, self.size))
+        obs[:, :s["base_twist"].stop] = np.array(head).T
+        obs[:, s["box_pos"].start:s["pads"].stop] = np.array(tail).T
+        obs[:, s["wheel_rates"]], obs[:, s["q"]], obs[:, s["qd"]] = wheel_rates, q, qd
+        obs[:, s["push"]] = push
+        return obs, dist, heading, held, dropped
 
 
 class OmniDualArmCarryEnv(SimgapEnv):
@@ -346,7 +411,11 @@ class OmniDualArmCarryEnv(SimgapEnv):
     - v0: initial version (simgap 0.1.0). Before the batched env, ``base_twist`` was read
       from MuJoCo's ``cvel`` (one physics substep old); it is now the base joints'
       velocity after the step, and the palms' wrenches come from contact sensors (the same
-      numbers as before); the env is still v0, as no released version had it.
+      numbers as before); the env is still v0, as no released version had it. The
+      observation is now computed in scalar form (one formula over Python floats or the
+      batch's columns; headings' cos and sin from the frames' x axes, ``box_quat`` as a
+      quaternion product), equal to the former one to rounding (1e-12); ``reward_ctrl``'s
+      sum of squares is ``math.fsum``'s (also equal to rounding).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -389,6 +458,7 @@ class OmniDualArmCarryEnv(SimgapEnv):
         self.observer = CarryObserver(self.model, self.base, slices, cfg)
         self.pads = self.observer.pads  # the palms' wrench reader (public, as before)
         self._goal = np.zeros(3)
+        self._goal_row = self.task.goal_row(self._goal)
         self._hold = 0
         self._last_obs = np.zeros(start)
         self._unstable = False
@@ -435,11 +505,11 @@ class OmniDualArmCarryEnv(SimgapEnv):
                 raise ValueError(f"options['goal'] must be 3 finite numbers (m, m, rad), "
                                  f"got {goal}")
         goal.flags.writeable = False
-        self._goal = goal
+        self._goal, self._goal_row = goal, self.task.goal_row(goal)
         self._start_holding()
         self._hold = 0
         self._unstable = False
-        obs, info = self._observe(np.zeros(17))
+        obs, _, info, _ = self._observe(np.zeros(17))
         self._last_obs = obs
         return obs, {k: info[k] for k in ("dist", "heading", "held", "goal")}
 
@@ -472,29 +542,30 @@ class OmniDualArmCarryEnv(SimgapEnv):
         self.data.qvel[self._box_qvel:self._box_qvel + 6] = 0.0
         mujoco.mj_forward(self.model, self.data)
 
-    def _observe(self, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
-        """Observation, reward terms and info of the current state (see :class:`CarryObserver`)."""
-        d = self.data
-        q, qd = self._measure()
-        push, wrench = self.base.push_force(self._seed_bodies)
-        obs, dist, heading, held, dropped = self.observer(
-            d.xpos[None], d.xmat[None], d.qvel[None], d.actuator_velocity[None, :3],
-            d.sensordata[None], q[None], qd[None], self._goal[None], push[None])
-        dist, heading = float(dist[0]), float(heading[0])
-        held, dropped = bool(held[0]), bool(dropped[0])
+    def _observe(self, action: np.ndarray) -> tuple[np.ndarray, float, dict[str, Any], bool]:
+        """Observation, reward and info of the state, and whether the observation is finite."""
+        q, qd = self._measure_floats()
+        if self.base.pushed():
+            push, wrench = self.base.push_force(self._seed_bodies)
+            push = push.tolist()
+        else:  # the common case, without the Jacobians
+            push, wrench = NO_PUSH, np.zeros((len(self._seed_bodies), 6))  # fresh, as in info
+        values, dist, heading, held, dropped = self.observer.observe(q, qd, push, self._goal_row)
+        obs = np.array(values)
+        # the sum (on Python floats, in C) is finite for a finite obs short of overflow
+        finite = math.isfinite(sum(values)) or bool(np.isfinite(obs).all())
         reward, info = self.task.reward(dist, heading, action, held, dropped)
-        info.update(reward=float(reward), dist=dist, heading=heading, held=held,
-                    dropped=dropped, goal=self._goal.copy(), external_wrench=wrench)
-        return obs[0], info
+        info.update(dist=dist, heading=heading, held=held, dropped=dropped,
+                    goal=self._goal.copy(), external_wrench=wrench)
+        return obs, float(reward), info, finite
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Apply ``action`` for ``frame_skip`` timesteps; see the class docstring."""
         a = self._check_action(action)
         if self._unstable or self._apply_action(a):
             return self._unstable_step(a)
-        obs, info = self._observe(a)
-        reward = info.pop("reward")
-        if not (math.isfinite(reward) and np.isfinite(obs).all()):
+        obs, reward, info, finite = self._observe(a)
+        if not (finite and math.isfinite(reward)):
             return self._unstable_step(a)
         self._last_obs = obs
         at_goal = self.task.at_goal(info["dist"], info["heading"]) and info["held"]

@@ -3,9 +3,10 @@
 ``gym.make_vec("simgap/OmniDualArmCarry-v0", num_envs=64)`` returns
 :class:`OmniDualArmCarryVectorEnv`. The physics of every env runs in one C call per step
 (:class:`~simgap.envs.vector.BatchedSimgapEnv`); the observation is the single env's own
-:class:`~simgap.envs.omni_dual_arm_carry_v0.CarryObserver` on the batch's rows (the palms'
-wrenches from MuJoCo's contact sensors, so no per-env contact loop), the reward its
-:class:`~simgap.envs.omni_dual_arm_carry_v0.CarryTask` on ``(num_envs,)`` arrays.
+:class:`~simgap.envs.omni_dual_arm_carry_v0.CarryObserver` formula on the batch's
+``(num_envs,)`` columns (the palms' wrenches from MuJoCo's contact sensors, so no per-env
+contact loop), the reward its :class:`~simgap.envs.omni_dual_arm_carry_v0.CarryTask` on
+``(num_envs,)`` arrays.
 
 Reset is the single env's own: each reset env's episode (goal, arm noise, the box placed
 between the palms until both touch it) is drawn by the template env from that env's
@@ -72,9 +73,10 @@ class OmniDualArmCarryVectorEnv(BatchedSimgapEnv):
         #: the nominal base's spin coupling (the robot's own per-step force), batched
         self._spin = hooks[0].b if hooks else None
         self._qfrc = b.bind("qfrc_applied")
-        self._xpos, self._xmat = b.bind("xpos"), b.bind("xmat")
-        self._sensordata, self._actvel = b.bind("sensordata"), b.bind("actuator_velocity")
-        self._goals = np.zeros((n, 3))
+        self._fields = tuple(b.bind(f) for f in single.observer.FIELDS)
+        self._actvel = b.bind("actuator_velocity")
+        self._goal_rows = np.zeros((n, 5))  # CarryTask.goal_row of each env's goal
+        self._goals = self._goal_rows[:, :3]
         self._hold = np.zeros(n, dtype=np.int64)
         self._extras: tuple[np.ndarray, ...] = ()
         self._no_push = np.zeros((n, 17))
@@ -89,7 +91,7 @@ class OmniDualArmCarryVectorEnv(BatchedSimgapEnv):
             single.np_random = self._rng(i, seeds, k)  # the single env draws from env i's
             single.reset(options=options)
             self._qpos[i], self._qvel[i] = d.qpos, d.qvel
-            self._goals[i] = single.goal
+            self._goal_rows[i] = self.task.goal_row(single.goal)
         self.batch.forward(sel)
         self._episode_started(ids)
         self._hold[ids] = 0
@@ -105,9 +107,8 @@ class OmniDualArmCarryVectorEnv(BatchedSimgapEnv):
 
     def _observe(self, q: np.ndarray, qd: np.ndarray, ee: np.ndarray,
                  reset: np.ndarray) -> np.ndarray:
-        obs, *self._extras = self.single.observer(
-            self._xpos, self._xmat, self._qvel, self._actvel[:, :3], self._sensordata, q, qd,
-            self._goals, self._no_push)
+        obs, *self._extras = self.single.observer(self._fields, self._actvel[:, :3], q, qd,
+                                                  self._goal_rows, self._no_push)
         return obs
 
     def _reset_info(self, obs: np.ndarray) -> dict[str, np.ndarray]:

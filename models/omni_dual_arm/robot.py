@@ -199,9 +199,8 @@ class SpinCoupling(EffectRuntime):
 
     def before_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """``b alpha_dot (-y_dot, x_dot)`` on the planar slides."""
-        v = data.qvel
-        data.qfrc_applied[0] = -self.b * v[2] * v[1]
-        data.qfrc_applied[1] = self.b * v[2] * v[0]
+        x_dot, y_dot, alpha_dot = data.qvel[:3].tolist()  # Python floats: no NumPy scalars
+        data.qfrc_applied[:2] = -self.b * alpha_dot * y_dot, self.b * alpha_dot * x_dot
 
 
 def make_omni_dual_arm(**params: object) -> OmniDualArmRobot:
