@@ -46,7 +46,7 @@ TEST_SEED = 2000
 FOLDER = "results/sim2real/check"
 
 EFFECT_TYPES = ("none", "joint_friction", "payload", "actuator_delay", "sensor_bias", "backlash",
-                "joint_elasticity", "link_elasticity")
+                "joint_elasticity", "link_elasticity", "wheel_slip", "unexplained")
 #: Effects drawn per robot; the crane's nominal model is rigid (pcd=0).
 ROBOT_EFFECTS = {
     "arm6": EFFECT_TYPES[:7],
@@ -55,6 +55,14 @@ ROBOT_EFFECTS = {
 }
 #: Probability that a case is on the crane.
 CRANE_PROBABILITY = 0.3
+#: Probability that a case is on the omni robot, drawn from a stream of its own (so the
+#: other cases of a seed are drawn as before), and its cases: the rollered wheels as built,
+#: or grip lost at one wheel or at all three (slip range: from barely to clearly saturating
+#: under the exciting controller's traction), or none.
+OMNI_PROBABILITY = 0.15
+OMNI_KINDS = ("none", "as_built", "wheel", "all")
+OMNI_SLIP = (0.5, 0.92)
+NOISE_BASE = 2e-4
 #: Sample rate of the crane runs, Hz (its flexible boom steps at 1/14 of it).
 CRANE_RATE = 500.0
 #: Probability that a case carries two effects.
@@ -152,8 +160,21 @@ def _param_error(truth: dict[str, float], found: dict[str, float], kind: str,
     return rel, bool(rel <= 0.15)
 
 
+def draw_omni(rng: np.random.Generator) -> list[str]:
+    """The hidden effect SPECs of an omni case (none: ``[]``)."""
+    kind = str(rng.choice(OMNI_KINDS))
+    if kind == "none":
+        return []
+    if kind == "as_built":
+        return ["wheel_slip:all:slip=0"]
+    loc = str(rng.choice(("wheel1", "wheel2", "wheel3"))) if kind == "wheel" else "all"
+    return [f"wheel_slip:{loc}:slip={rng.uniform(*OMNI_SLIP):.3f}"]
+
+
 def run_case(case: int, seed: int, seconds: float) -> dict[str, Any]:
     """Draw, record and diagnose one case; the CSV row."""
+    if np.random.default_rng([seed, case, 2]).random() < OMNI_PROBABILITY:
+        return _omni_case(case, seed, seconds)
     rng = np.random.default_rng([seed, case])
     crane = rng.random() < CRANE_PROBABILITY
     name = "crane" if crane else "arm6"
@@ -207,6 +228,45 @@ def run_case(case: int, seed: int, seconds: float) -> dict[str, Any]:
         "truth_shrink": truth, "detectable": detectable, "observable": observable,
         "cpu_s": cpu,
         "pcd_tip_gaps": json.dumps([r["tip_gap_m"] for r in out.get("link_elasticity_pcds", [])]),
+    }
+
+
+def _omni_case(case: int, seed: int, seconds: float) -> dict[str, Any]:
+    """An omni robot case: a wheel-slip plant or the nominal, its base pose measured."""
+    from simgap.models.effects.wheel_slip import WheelSlip
+    from simgap.sim2real.wheels import true_shrink
+
+    rng = np.random.default_rng([seed, case, 1])
+    robot = load_robot("omni_dual_arm")
+    effects = [parse_spec(s, robot) for s in draw_omni(rng)]
+    ds = record(robot, effects, seconds=seconds, seed=int(rng.integers(1 << 30)),
+                noise_q=NOISE_Q, noise_qd=NOISE_QD, noise_base=NOISE_BASE)
+    t0 = time.process_time()
+    out = diagnose(ds)
+    cpu = time.process_time() - t0
+    truth = true_shrink(ds, effects)
+    # a lost grip shows only where it shrinks what the rollered wheels as built leave
+    lost = [e for e in effects if e.slip > 0]
+    seen = truth if not lost else true_shrink(ds, lost, (WheelSlip("all", 0.0),))
+    true = [(e.name, e.location) for e in effects] or [("none", "-")]
+    rel, ok = None, None
+    if effects and out["effect"] == "wheel_slip" and effects[0].slip > 0:
+        rel = abs(out["parameters"]["slip"] - effects[0].slip) / effects[0].slip
+        ok = bool(rel <= 0.15)
+    return {
+        "case": case, "seed": seed, "seconds": seconds, "robot": "omni_dual_arm",
+        "truth": ";".join(to_spec(e) for e in effects) or "none",
+        "true_effect": true[0][0], "true_location": true[0][1], "n_effects": len(effects),
+        "found_effect": out["effect"], "found_location": out["location"],
+        "found_all": f"{out['effect']}:{out['location']}",
+        "effect_ok": out["effect"] == true[0][0],
+        "location_ok": (out["effect"], out["location"]) == true[0] if effects else None,
+        "both_ok": None, "param_rel_error": rel, "param_ok": ok,
+        "parameters": json.dumps(out["parameters"]), "param_flagged": "", "false_pair": False,
+        "gap_before": out["gap_before"], "gap_after": out["gap_after"], "shrink": out["shrink"],
+        "truth_shrink": truth, "detectable": None if not effects else bool(seen >= DETECTABLE),
+        "observable": None if not effects else bool(abs(seen) > OBSERVABLE),
+        "cpu_s": cpu, "pcd_tip_gaps": "[]",
     }
 
 

@@ -13,7 +13,8 @@ REAL_ROBOTS = ("panda", "kr300", "tx40")
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``record``, ``diagnose`` and the ``sim2real`` group of benchmarks."""
     p = subparsers.add_parser("record", help="record a plant run (nominal robot + effects)")
-    p.add_argument("--robot", required=True, help="a load_robot name (arm6, crane)")
+    p.add_argument("--robot", required=True,
+                   help="a load_robot name (arm6, crane, omni_dual_arm)")
     p.add_argument("--params", default=None,
                    help="JSON object of load_robot parameters of the nominal model (default: "
                         "the robot's defaults; the crane's rigid model {\"pcd\": 0})")
@@ -26,6 +27,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--noise-q", type=float, default=0.0, help="encoder noise std, rad or m")
     p.add_argument("--noise-qd", type=float, default=0.0, help="velocity noise std, rad/s or m/s")
+    p.add_argument("--noise-base", type=float, default=0.0,
+                   help="base-pose noise std of a mobile robot (omni_dual_arm), m and rad")
     p.set_defaults(func=_record)
 
     d = subparsers.add_parser("diagnose", help="diagnose the sim-to-real gap of a recorded run")
@@ -107,7 +110,7 @@ def _record(args: argparse.Namespace) -> int:
     robot = load_robot(args.robot, **params)
     effects = tuple(e for e in args.effect if e != "none")
     ds = record(robot, effects, seconds=args.seconds, rate=args.rate, seed=args.seed,
-                noise_q=args.noise_q, noise_qd=args.noise_qd)
+                noise_q=args.noise_q, noise_qd=args.noise_qd, noise_base=args.noise_base)
     path = save(ds, args.out)
     print(f"wrote {path} ({ds.n_samples} samples at {1 / ds.dt:g} Hz, "
           f"effects {ds.meta['effects']}, nominal {ds.meta['robot_params']})")

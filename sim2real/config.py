@@ -216,13 +216,32 @@ class DiagnosisConfig:
     pcd_max_nfev: int = 15
     pcd_track: float = 20.0
 
+    # --- the omni robot's wheels (simgap.sim2real.wheels) ------------------------------
+    #: Replay horizon of the wheel diagnosis, s: a gripping wheel and a spinning one part by
+    #: millimetres within it, and a free-spinning wheel's replay is not yet lost (tried
+    #: 0.02-0.4 s on development runs; 0.02-0.1 s tell the slips apart alike).
+    wheel_horizon_s: float = 0.1
+    #: Slips tried (share of the tread's grip lost), denser where the remaining grip is
+    #: small. Convention (a grid, not tuned on any run).
+    #: Gain of the rollered replays' wheel-rate servo, N m s/rad: a free wheel's time
+    #: constant ``J_w / kv`` is 3 ms, a gripping one's (the robot behind it) about 0.6 s.
+    #: Tried 0 and 0.5 on development runs.
+    wheel_servo_gain: float = 0.5
+    #: Steps that a rollered replay's unmeasured trunk tilt settles for at each window's
+    #: start (its contact mode, critically damped, settles in about 30 ms). Convention.
+    wheel_settle_steps: int = 15
+    wheel_slip_grid: tuple[float, ...] = (0.0, 0.4, 0.6, 0.75, 0.85, 0.9, 0.94)
+    #: The refined slip's tolerance (a few % of the grip left at the grid's top). Convention.
+    wheel_slip_xatol: float = 0.005
+
     def __post_init__(self) -> None:
         for name in ("alpha", "explained_share", "min_shrink", "min_residual_drop",
                      "min_unexplained_gain"):
             v = getattr(self, name)
             if not 0.0 < v < 1.0:
                 raise ValueError(f"DiagnosisConfig.{name} must be in (0, 1), got {v}")
-        for name in ("cutoff_hz", "block_s", "horizon_s", "inertial_tolerance", "max_delay_s"):
+        for name in ("cutoff_hz", "block_s", "horizon_s", "inertial_tolerance", "max_delay_s",
+                     "wheel_horizon_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"DiagnosisConfig.{name} must be > 0, got {getattr(self, name)}")
 

@@ -1,7 +1,8 @@
 """One recorded run as a :class:`Dataset`, and its ``.npz`` file (CONTRACTS section 4).
 
 Keys: ``robot`` (() str), ``t`` (T,), ``q``/``qd``/``u`` (T, n), optional ``ee`` (T, 3),
-``q_link`` (T, n: link-side encoders, a whole NaN column where a joint has none) and ``meta``
+``q_link`` (T, n: link-side encoders, a whole NaN column where a joint has none), ``base``
+(T, 3: a mobile robot's measured base pose x, y, yaw, e.g. from motion capture) and ``meta``
 (() str, JSON; ``robot_params`` in it: the nominal model's ``load_robot`` parameters). Row
 ``k`` holds the measurements at ``t[k]`` and the command applied from ``t[k]`` to ``t[k + 1]``
 (zero-order hold). :func:`load` is strict: a missing key, a wrong shape, a non-uniform
@@ -24,7 +25,7 @@ import numpy as np
 from simgap.files import write_text
 
 REQUIRED = ("robot", "t", "q", "qd", "u")
-OPTIONAL = ("ee", "q_link", "meta")
+OPTIONAL = ("ee", "q_link", "base", "meta")
 #: Relative tolerance on the spread of ``diff(t)`` for a "uniform" time axis.
 UNIFORM_RTOL = 1e-6
 
@@ -43,6 +44,8 @@ class Dataset:
             :attr:`robot_params`).
         q_link: (T, n) link-side (secondary) encoder positions, rad or m, a whole column
             of NaN for a joint without one; ``q`` is then the motor side. ``None``: none.
+        base: (T, 3) a mobile robot's measured base pose in the world: x, y (m) and yaw
+            (rad, unwrapped), or ``None`` (not measured).
 
     """
 
@@ -54,6 +57,7 @@ class Dataset:
     ee: np.ndarray | None = None
     meta: dict[str, Any] = field(default_factory=dict)
     q_link: np.ndarray | None = None
+    base: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         validate(self)
@@ -84,9 +88,10 @@ class Dataset:
         """Samples ``start:stop`` as a new dataset (copies)."""
         ee = None if self.ee is None else self.ee[start:stop].copy()
         link = None if self.q_link is None else self.q_link[start:stop].copy()
+        base = None if self.base is None else self.base[start:stop].copy()
         return Dataset(self.robot, self.t[start:stop].copy(), self.q[start:stop].copy(),
                        self.qd[start:stop].copy(), self.u[start:stop].copy(), ee, dict(self.meta),
-                       link)
+                       link, base)
 
 
 def validate(d: Dataset) -> None:
@@ -99,8 +104,9 @@ def validate(d: Dataset) -> None:
     if t.shape[0] < 3:
         raise ValueError(f"dataset: needs at least 3 samples, got {t.shape[0]}")
     arrays = {"t": t, "q": d.q, "qd": d.qd, "u": d.u}
-    if d.ee is not None:
-        arrays["ee"] = d.ee
+    for key in ("ee", "base"):
+        if getattr(d, key) is not None:
+            arrays[key] = getattr(d, key)
     for key, a in arrays.items():
         if not isinstance(a, np.ndarray) or a.dtype.kind not in "fiu":
             raise ValueError(f"dataset: {key!r} must be a numeric array, got {type(a).__name__}")
@@ -116,8 +122,10 @@ def validate(d: Dataset) -> None:
         if a.shape != q.shape:
             raise ValueError(f"dataset: {key!r} must have the shape of 'q' {q.shape}, "
                              f"got {a.shape}")
-    if d.ee is not None and d.ee.shape != (n_t, 3):
-        raise ValueError(f"dataset: 'ee' must have shape (T={n_t}, 3), got {d.ee.shape}")
+    for key in ("ee", "base"):
+        a = getattr(d, key)
+        if a is not None and a.shape != (n_t, 3):
+            raise ValueError(f"dataset: {key!r} must have shape (T={n_t}, 3), got {a.shape}")
     if d.q_link is not None:
         _validate_link(d.q_link, q.shape)
     step = np.diff(t)
@@ -186,7 +194,8 @@ def load(path: str | os.PathLike[str]) -> Dataset:
             if unknown:
                 raise ValueError(f"dataset {p.name}: unknown key(s) {unknown}")
             robot = _scalar_str(z, "robot")
-            names = ("t", "q", "qd", "u") + tuple(k for k in ("ee", "q_link") if k in keys)
+            names = ("t", "q", "qd", "u") + tuple(k for k in ("ee", "q_link", "base")
+                                                   if k in keys)
             arrays = {k: np.asarray(z[k]) for k in names}
             meta: dict[str, Any] = {}
             if "meta" in keys:
@@ -205,7 +214,8 @@ def load(path: str | os.PathLike[str]) -> Dataset:
     try:
         return Dataset(robot, *(arrays[k].astype(float) for k in ("t", "q", "qd", "u")),
                        ee=arrays["ee"].astype(float) if "ee" in arrays else None, meta=meta,
-                       q_link=arrays["q_link"].astype(float) if "q_link" in arrays else None)
+                       q_link=arrays["q_link"].astype(float) if "q_link" in arrays else None,
+                       base=arrays["base"].astype(float) if "base" in arrays else None)
     except ValueError as err:
         raise ValueError(f"{err} [{p.name}]") from None
 
@@ -223,8 +233,9 @@ def save(d: Dataset, path: str | os.PathLike[str]) -> Path:
     }
     if d.ee is not None:
         arrays["ee"] = d.ee
-    if d.q_link is not None:
-        arrays["q_link"] = d.q_link
+    for key in ("q_link", "base"):
+        if getattr(d, key) is not None:
+            arrays[key] = getattr(d, key)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=".npz.tmp", dir=p.parent)
     try:
         with os.fdopen(fd, "wb") as f:

@@ -47,6 +47,7 @@ from threadpoolctl import threadpool_limits
 
 from simgap.models import load_robot
 from simgap.models.effects.base import Effect
+from simgap.models.omni_dual_arm.robot import OmniDualArmRobot
 from simgap.models.robot import Robot
 from simgap.sim2real import ee_side, elastic, link_side, registry
 from simgap.sim2real.candidates import Candidate, Fit
@@ -56,6 +57,8 @@ from simgap.sim2real.dynamics import NominalModel
 from simgap.sim2real.fit import rattle_index, rattling
 from simgap.sim2real.generic import GROUPS, fit_generic
 from simgap.sim2real.nuisance import null_fit
+from simgap.sim2real.numbers import plain as _plain
+from simgap.sim2real.numbers import round_to_interval
 from simgap.sim2real.rollout import (
     Hypothesis,
     gap,
@@ -78,6 +81,7 @@ from simgap.sim2real.signals import (
     prepare,
     residual_noise_floor,
 )
+from simgap.sim2real.wheels import diagnose_wheels
 from simgap.sim2real.where import localise
 
 GAP_METRIC_EE = (
@@ -695,17 +699,6 @@ def add_second_effect(run: Run, choice: Choice) -> Choice:
 
 
 # ---- 8. the report -------------------------------------------------------------------------
-def round_to_interval(value: float, interval: tuple[float, float] | None) -> float:
-    """``value`` rounded to the digits its 95 % interval supports (two of the half-width)."""
-    if interval is None or not np.isfinite(value):
-        return float(value)
-    half = 0.5 * abs(interval[1] - interval[0])
-    if not np.isfinite(half) or half <= 0:
-        return float(f"{value:.6g}")
-    digits = int(np.floor(np.log10(half))) - 1
-    return float(round(value, -digits))
-
-
 def _entry(fit: Fit, **extra: Any) -> dict[str, Any]:
     params = {k: round_to_interval(v, fit.intervals.get(k)) for k, v in fit.parameters.items()}
     out = {"effect": fit.candidate.effect, "location": fit.candidate.location,
@@ -827,21 +820,6 @@ def _pcd_table(run: Run, one: Scored) -> list[dict[str, Any]]:
     return rows
 
 
-def _plain(value: Any) -> Any:
-    """``value`` with numpy scalars and arrays turned into Python ones (JSON-ready)."""
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    return value
-
-
 # ---- the pipeline --------------------------------------------------------------------------
 def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
              config: DiagnosisConfig | None = None) -> dict[str, Any]:
@@ -863,6 +841,9 @@ def diagnose(ds: Dataset, robot: Robot | None = None, two_effects: bool = True,
     """
     with threadpool_limits(limits=1, user_api="blas"), quiet_mujoco():
         t0 = time.process_time()
+        robot = robot if robot is not None else nominal_robot(ds)
+        if isinstance(robot, OmniDualArmRobot):  # a mobile base: its own pipeline
+            return diagnose_wheels(ds, robot, config)
         run = prepare_run(ds, robot, config)
         where = locate(run)
         screened = screen(run)

@@ -16,8 +16,10 @@ import numpy as np
 
 from simgap.models.effects import Effect, Plant, resolve
 from simgap.models.effects.spec import to_spec
+from simgap.models.omni_dual_arm.robot import OmniDualArmRobot
 from simgap.models.robot import Robot
 from simgap.sim2real.dataset import Dataset
+from simgap.sim2real.omni_runs import record_omni
 
 #: A controller: ``u = controller(t, q_measured, qd_measured)`` in actuator order, N m / N.
 Controller = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
@@ -127,8 +129,12 @@ def record(
     seed: int = 0,
     noise_q: float = 0.0,
     noise_qd: float = 0.0,
+    noise_base: float = 0.0,
 ) -> Dataset:
     """Run ``robot`` plus ``effects`` under ``controller`` and record it.
+
+    The omni robot's runs are :func:`~simgap.sim2real.omni_runs.record_omni`'s (its wheel
+    encoders, arm encoders and measured base pose, under its own exciting controller).
 
     Args:
         robot: the nominal robot.
@@ -141,6 +147,7 @@ def record(
         seed: seeds the reference phases, the effects' randomness and the noise.
         noise_q: encoder noise standard deviation on positions, rad or m.
         noise_qd: standard deviation on velocities, rad/s or m/s.
+        noise_base: a mobile robot's base-pose noise (m and rad); 0 for an arm.
 
     Returns:
         The run; ``meta`` names the nominal model (``robot_params``: ``robot``'s parameters
@@ -151,6 +158,11 @@ def record(
         ValueError: for a bad duration, rate, noise level or effect.
 
     """
+    if isinstance(robot, OmniDualArmRobot):
+        return record_omni(robot, effects, controller, seconds, rate, seed,  # type: ignore[arg-type]
+                           noise_q, noise_qd, noise_base)
+    if noise_base:
+        raise ValueError(f"noise_base: {robot.name!r} has no measured base")
     effs = resolve(robot, tuple(effects))
     plant = Plant(robot, effs)
     timestep = float(plant.model.opt.timestep)

@@ -37,6 +37,61 @@ Joint gap: the metric above. {result.get('tip_gap_metric', '')}.
 """
 
 
+def _html(folder: Path, md: str) -> None:
+    body = "".join(
+        f"<p>{html.escape(line)}</p>" if not line.startswith("![")
+        else f'<img src="{line[line.index("(") + 1:-1]}">' for line in md.splitlines() if line
+    )
+    write_text_atomic(folder / "report.html", f"<html><body>{body}</body></html>\n")
+
+
+def _wheel_report(ds: Dataset, result: dict[str, Any], folder: Path) -> Path:
+    """The omni robot's report: the no-slip residual per wheel, the slip profile."""
+    import matplotlib.pyplot as plt
+
+    res = result["where"]["no_slip_residual"]
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    x = np.arange(len(res))
+    axes[0].bar(x - 0.2, [v["rms"] for v in res.values()], 0.4, label="measured")
+    axes[0].bar(x + 0.2, [v["noise_floor"] for v in res.values()], 0.4, label="noise floor")
+    axes[0].set_xticks(x, list(res))
+    axes[0].set_yscale("log")
+    axes[0].set_ylabel("no-slip residual a|dtheta - A V_c| RMS (m/s)")
+    axes[0].legend(fontsize=8)
+    profile = result.get("slip_profile") or []
+    if profile:
+        s, c = zip(*profile, strict=True)
+        axes[1].plot(s, np.asarray(c) - min(c), "o-")
+        axes[1].axhline(3.84, color="grey", ls=":", label="95 % level")
+        axes[1].set_xlabel(f"slip at {result['location']}")
+        axes[1].set_ylabel("training cost - best")
+        axes[1].legend(fontsize=8)
+    else:
+        axes[1].set_axis_off()
+    fig.tight_layout()
+    fig.savefig(folder / "wheels.png", dpi=110)
+    plt.close(fig)
+    params = json.dumps(result["parameters"])
+    intervals = json.dumps(result["intervals"])
+    md = f"""# Sim-to-real gap diagnosis: {ds.robot}
+
+Run: {ds.n_samples} samples at {1 / ds.dt:g} Hz ({ds.n_samples * ds.dt:.1f} s).
+
+**Best explanation: `{result['effect']}` at `{result['location']}`**: {params} (95 %:
+{intervals}).
+
+Held-out gap {result['gap_before']:.4g} -> {result['gap_after']:.4g}
+(shrink {result['shrink']:.1%}). Metric: {result['gap_metric']}.
+
+Notes: {"; ".join(result.get('notes', [])) or "none"}
+
+![wheels](wheels.png)
+"""
+    path = write_text_atomic(folder / "report.md", md)
+    _html(folder, md)
+    return path
+
+
 def write_report(ds: Dataset, result: dict[str, Any], folder: Path) -> Path:
     """Write ``report.md``, ``report.html`` and PNG plots to ``folder``; returns the Markdown."""
     import matplotlib
@@ -46,6 +101,8 @@ def write_report(ds: Dataset, result: dict[str, Any], folder: Path) -> Path:
     import scipy.signal
 
     folder.mkdir(parents=True, exist_ok=True)
+    if "no_slip_residual" in result.get("where", {}):
+        return _wheel_report(ds, result, folder)
     robot = nominal_robot(ds)
     sig = prepare(ds, NominalModel(robot))
     names = robot.joint_names
@@ -143,9 +200,5 @@ Notes: {"; ".join(result.get('notes', [])) or "none"}
 {rank}
 """
     path = write_text_atomic(folder / "report.md", md)
-    body = "".join(
-        f"<p>{html.escape(line)}</p>" if not line.startswith("![")
-        else f'<img src="{line[line.index("(") + 1:-1]}">' for line in md.splitlines() if line
-    )
-    write_text_atomic(folder / "report.html", f"<html><body>{body}</body></html>\n")
+    _html(folder, md)
     return path

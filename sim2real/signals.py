@@ -159,6 +159,23 @@ def velocity_lag(q: np.ndarray, qd: np.ndarray, dt: float, cutoff: float,
     return float(-np.sum((v[rows] - g[rows]) * dg[rows]) / den) if den > 0 else 0.0
 
 
+def usable_velocity(ds: Dataset, cfg: DiagnosisConfig, cutoff: float) -> tuple[Dataset, str | None]:
+    """``ds``, or a copy whose ``qd`` is backward differences of ``q`` when ``qd`` lags.
+
+    A ``qd`` lagging ``dq/dt`` by more than ``cfg.qd_lag_samples`` is a low-passed velocity;
+    the note says so (``None`` when ``qd`` was kept).
+    """
+    dt = ds.dt
+    lag = velocity_lag(ds.q, ds.qd, dt, cutoff, cfg.edge_periods)
+    if lag <= cfg.qd_lag_samples * dt:
+        return ds, None
+    back = np.diff(ds.q, axis=0, prepend=ds.q[:1]) / dt
+    back[0] = back[1]
+    return dataclasses.replace(ds, qd=back), (
+        f"the run's qd lags dq/dt by {lag * 1e3:.2g} ms ({lag / dt:.2g} samples: a low-passed "
+        "velocity); the diagnosis used backward differences of q instead")
+
+
 def split(rows: int, dt: float, cfg: DiagnosisConfig) -> tuple[np.ndarray, float]:
     """Block role per row (0 train, 1 validation, 2 test) and the block length, s.
 
@@ -190,14 +207,7 @@ def prepare(ds: Dataset, nominal: NominalModel, cfg: DiagnosisConfig | None = No
         raise ValueError(f"inconclusive: the run lasts {seconds:.2f} s; at least "
                          f"{cfg.min_seconds} s are needed")
     cutoff = min(cfg.cutoff_hz, 0.2 / dt)
-    lag = velocity_lag(ds.q, ds.qd, dt, cutoff, cfg.edge_periods)
-    qd_note = None
-    if lag > cfg.qd_lag_samples * dt:
-        back = np.diff(ds.q, axis=0, prepend=ds.q[:1]) / dt
-        back[0] = back[1]
-        ds = dataclasses.replace(ds, qd=back)
-        qd_note = (f"the run's qd lags dq/dt by {lag * 1e3:.2g} ms ({lag / dt:.2g} samples: a "
-                   "low-passed velocity); the diagnosis used backward differences of q instead")
+    ds, qd_note = usable_velocity(ds, cfg, cutoff)
     e, a = nominal.residual(ds.q, ds.qd, ds.u, dt)
     rows = e.shape[0]
     edge = int(np.ceil(cfg.edge_periods / (cutoff * dt)))

@@ -334,10 +334,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_case_arguments(p, FOLDER, 24, TEST_SEED, "0-99")
     p.add_argument("--data-cache", type=Path, default=None,
                    help="keep the simulated runs here and reuse them (tuning reruns)")
+    p.add_argument("--robot", default=None, choices=("omni_dual_arm",),
+                   help="the omni robot's own cases (wheel slip; default: arm6 and the crane)")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
+    if args.robot == "omni_dual_arm":
+        from simgap.sim2real.independent.omni import run_omni_independent
+
+        print(run_omni_independent(args.cases, args.seed, case_folder(args, FOLDER),
+                                   args.seconds, args.workers, args.backend, args.address))
+        return 0
     print(run_independent(args.cases, args.seed, case_folder(args, FOLDER),
                           seconds=args.seconds,
                           workers=args.workers, cache=args.data_cache,
