@@ -250,7 +250,8 @@ def _omni_case(case: int, seed: int, seconds: float) -> dict[str, Any]:
     seen = truth if not lost else true_shrink(ds, lost, (WheelSlip("all", 0.0),))
     true = [(e.name, e.location) for e in effects] or [("none", "-")]
     rel, ok = None, None
-    if effects and out["effect"] == "wheel_slip" and effects[0].slip > 0:
+    if effects and out["effect"] == "wheel_slip" and effects[0].slip > 0 \
+            and out["identifiable"].get("slip", True):
         rel = abs(out["parameters"]["slip"] - effects[0].slip) / effects[0].slip
         ok = bool(rel <= 0.15)
     return {

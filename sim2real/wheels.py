@@ -538,16 +538,22 @@ def diagnose_wheels(ds: Dataset, robot: OmniDualArmRobot,
     best = choice.best
     if choice.verdict == "named" and best is not None:
         after = geometric_gap(replay(run, (best.effect,), run.test))
+        # an estimate at the grid's top is a bound, not an identification
+        at_edge = best.slip >= max(cfg.wheel_slip_grid) - cfg.wheel_slip_xatol
         out.update(effect="wheel_slip", location=best.location,
                    parameters={"slip": round_to_interval(best.slip, best.interval)},
                    intervals={"slip": [round_to_interval(v, best.interval)
                                        for v in best.interval]},
-                   identifiable={"slip": True}, gap_after=after,
+                   identifiable={"slip": not at_edge}, gap_after=after,
                    shrink=1.0 - after / gap_before if gap_before > 0 else 0.0,
                    slip_profile=best.profile)
         if best.slip == 0:
             out["notes"].append("the rollered wheels as built explain the gap: they slip "
                                 "under load as omni wheels do, with no grip lost")
+        if at_edge:
+            out["notes"].append(f"the slip is at the top of the searched grid "
+                                f"({max(cfg.wheel_slip_grid):g}): the wheels slip at least "
+                                "this much; the value is a bound, not identified")
     elif choice.verdict == "unexplained":
         loud = max(residual, key=lambda w: residual[w]["rms"] / max(residual[w]["noise_floor"],
                                                                     1e-300))

@@ -110,3 +110,18 @@ def test_benchmarks_are_one_command_group() -> None:
     names = next(a for a in group._actions if a.dest == "benchmark").choices
     assert set(names) == {"check", "independent", "real", "downstream", "bench"}
     assert {"record", "diagnose"} <= set(sub.choices)
+
+
+def test_cli_records_an_omni_run_with_its_base_and_rejects_a_base_noise_on_an_arm(
+        tmp_path: Path) -> None:
+    """``simgap record --robot omni_dual_arm`` writes the measured base pose (``base``)."""
+    from simgap.sim2real.dataset import load
+
+    out = tmp_path / "omni.npz"
+    assert main(["record", "--robot", "omni_dual_arm", "--effect", "wheel_slip:wheel2:slip=0.5",
+                 "--seconds", "1", "--noise-base", "1e-4", "--out", str(out)]) == 0
+    ds = load(out)
+    assert ds.base is not None and ds.base.shape == (500, 3)
+    assert ds.meta["effects"] == ["wheel_slip:wheel2:slip=0.5"] and ds.meta["noise_base"] == 1e-4
+    with pytest.raises(ValueError, match="no measured base"):
+        record(simgap.load_robot("arm6"), (), seconds=1.0, noise_base=1e-4)

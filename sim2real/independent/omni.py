@@ -336,7 +336,9 @@ def run_omni_case(index: int, seed: int, seconds: float) -> dict[str, Any]:
     effect, location, loss = case.truth
     found_slip = out["parameters"].get("slip")
     rel = ok = None
-    if effect == "wheel_slip" and out["effect"] == effect and loss and found_slip is not None:
+    flagged = not out.get("identifiable", {}).get("slip", True)
+    if (effect == "wheel_slip" and out["effect"] == effect and loss and found_slip is not None
+            and not flagged):
         rel = abs(found_slip - loss) / loss
         ok = bool(rel <= 0.2)
     return {"case": index, "seed": seed, "seconds": seconds, "kind": case.kind,
@@ -345,7 +347,8 @@ def run_omni_case(index: int, seed: int, seconds: float) -> dict[str, Any]:
             "found_effect": out["effect"], "found_location": out["location"],
             "found_slip": found_slip, "effect_ok": out["effect"] == effect,
             "location_ok": (out["effect"], out["location"]) == (effect, location),
-            "param_rel_error": rel, "param_ok": ok, "detectable": seen,
+            "param_rel_error": rel, "param_ok": ok, "param_flagged": flagged,
+            "detectable": seen,
             "gap_before": out["gap_before"], "gap_after": out["gap_after"],
             "shrink": out["shrink"], "cpu_s": cpu}
 
@@ -372,7 +375,9 @@ def summarise_omni(rows: list[dict[str, Any]]) -> str:
 
 - wheel slip named on detectable cases: {frac(seen, 'effect_ok')}; located
   {frac(seen, 'location_ok')}
-- grip lost (one wheel or all), detectable: slip within 20 % {frac(lost, 'param_ok')}
+- grip lost (one wheel or all), detectable: slip within 20 % {frac(lost, 'param_ok')} of
+  those the diagnosis calls identified; flagged (at the grid's edge):
+  {sum(bool(r.get('param_flagged')) for r in lost)} of {len(lost)}
 - all wheel-slip cases, detectable or not: named {frac(effect, 'effect_ok')}
 - `none` on clean runs (the nominal model, its masses off by up to 4 %): {frac(clean, 'effect_ok')}
 - median held-out shrink, named detectable cases: {np.median(shr) if shr else float('nan'):.1%}
