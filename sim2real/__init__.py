@@ -1,8 +1,9 @@
 """Sim-to-real gap diagnosis: record runs, find where the model is wrong, which effect, how far.
 
-``diagnose`` (the pipeline, :mod:`simgap.sim2real.diagnose`), ``record`` (a plant run under an
-exciting controller), ``Dataset``/``load``/``save`` (CONTRACTS section 4 files) and the
-``RecordTrajectory`` wrapper. Imported on first use.
+``diagnose`` (the pipeline, :mod:`simgap.sim2real.diagnose`; the omni robot's wheels,
+:mod:`simgap.sim2real.wheels`), ``record`` (a plant run under an exciting controller),
+``Dataset``/``load``/``save`` (CONTRACTS section 4 files) and the ``RecordTrajectory``
+wrapper. Imported on first use.
 """
 
 from __future__ import annotations

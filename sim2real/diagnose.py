@@ -33,7 +33,9 @@ The pipeline, each stage a function with one data type in and one out:
 8. :func:`report` (``Run, Choice, where -> dict``): the CONTRACTS section 6 object, its
    gaps and shrink measured on the test blocks, which no choice above has seen.
 
-Every tunable number is a :class:`~simgap.sim2real.config.DiagnosisConfig` field.
+Every tunable number is a :class:`~simgap.sim2real.config.DiagnosisConfig` field. A run of
+the omni robot (a mobile base: its gap is in how the wheels carry it) goes through the same
+stages specialised to wheel slip, :mod:`simgap.sim2real.wheels`.
 """
 
 from __future__ import annotations
