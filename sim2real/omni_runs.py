@@ -64,6 +64,7 @@ class OmniSensors:
             self._roller_of = {m.geom(n).id: (int(m.joint(n).dofadr[0]), m.body(n).id)
                                for i in range(m.njnt)
                                if (n := m.joint(i).name).startswith(WHEELS) and "_roller" in n}
+            self.roller_dofs = np.array(sorted(d for d, _ in self._roller_of.values()), int)
             self._jac = np.zeros((3, m.nv))
         else:
             planar = [m.joint(n).id for n in BASE_JOINTS]
@@ -258,7 +259,7 @@ def settle_tilt(plant: Plant, sensors: OmniSensors, ctrl: np.ndarray, steps: int
     b, v = sensors.base_q, sensors.base_v
     qpos, qvel = d.qpos.copy(), d.qvel.copy()
     spin = np.zeros(4)
-    rollers = np.array(sorted(dof for dof, _ in sensors._roller_of.values()), int)
+    rollers = sensors.roller_dofs
     for _ in range(steps):
         d.ctrl[:] = ctrl
         mujoco.mj_step(m, d)
