@@ -234,7 +234,7 @@ def run_case(case: int, seed: int, seconds: float) -> dict[str, Any]:
 def _omni_case(case: int, seed: int, seconds: float) -> dict[str, Any]:
     """An omni robot case: a wheel-slip plant or the nominal, its base pose measured."""
     from simgap.models.effects.wheel_slip import WheelSlip
-    from simgap.sim2real.wheels import true_shrink
+    from simgap.sim2real.wheels import prepare_wheels, true_shrink
 
     rng = np.random.default_rng([seed, case, 1])
     robot = load_robot("omni_dual_arm")
@@ -244,10 +244,14 @@ def _omni_case(case: int, seed: int, seconds: float) -> dict[str, Any]:
     t0 = time.process_time()
     out = diagnose(ds)
     cpu = time.process_time() - t0
-    truth = true_shrink(ds, effects)
-    # a lost grip shows only where it shrinks what the rollered wheels as built leave
-    lost = [e for e in effects if e.slip > 0]
-    seen = truth if not lost else true_shrink(ds, lost, (WheelSlip("all", 0.0),))
+    truth = seen = 0.0
+    if effects:
+        run = prepare_wheels(ds, robot)  # the yardstick's windows: the diagnosis' own
+        truth = seen = true_shrink(run, tuple(effects))
+        # a lost grip shows only where it shrinks what the rollered wheels as built leave
+        lost = tuple(e for e in effects if e.slip > 0)
+        if lost:
+            seen = true_shrink(run, lost, (WheelSlip("all", 0.0),))
     true = [(e.name, e.location) for e in effects] or [("none", "-")]
     rel, ok = None, None
     if effects and out["effect"] == "wheel_slip" and effects[0].slip > 0 \

@@ -30,6 +30,7 @@ from simgap.models.effects.spec import to_spec
 from simgap.models.omni_dual_arm.mjcf import BASE_JOINTS
 from simgap.models.omni_dual_arm.robot import ARM_JOINTS, OmniDualArmRobot
 from simgap.sim2real.dataset import Dataset
+from simgap.sim2real.recorder import sampling
 
 WHEELS = ("wheel1", "wheel2", "wheel3")
 
@@ -303,14 +304,7 @@ def record_omni(robot: OmniDualArmRobot, effects: Sequence[str | Effect] = (),
     effs = resolve(robot, tuple(effects))
     plant = Plant(robot, effs)
     timestep = float(plant.model.opt.timestep)
-    rate = 1.0 / timestep if rate is None else float(rate)
-    n_sub = int(round(1.0 / (rate * timestep)))
-    if not (rate > 0 and n_sub >= 1 and abs(n_sub * rate * timestep - 1) < 1e-6):
-        raise ValueError(f"rate {rate} Hz must divide the physics rate {1 / timestep:g} Hz")
-    if not (np.isfinite(seconds) and seconds * rate >= 3):
-        raise ValueError(f"seconds must give at least 3 samples, got {seconds}")
-    if not (noise_q >= 0 and noise_qd >= 0 and noise_base >= 0):
-        raise ValueError("noise levels must be >= 0")
+    rate, n_sub, n_t = sampling(plant, rate, seconds, noise_q, noise_qd, noise_base)
     ctrl = controller if controller is not None else OmniExciter(robot, seed)
     rng = np.random.default_rng(seed + 7919)
     sensors = OmniSensors(robot, plant)
@@ -319,7 +313,7 @@ def record_omni(robot: OmniDualArmRobot, effects: Sequence[str | Effect] = (),
     place(plant, sensors, np.zeros(3), np.zeros(3), np.r_[np.zeros(3), HOME], np.zeros(17),
           height or None)
     plant.reset(rng)
-    n_t, n = int(round(seconds * rate)), len(robot.joint_names)
+    n = len(robot.joint_names)
     ts = np.arange(n_t) / rate
     qs, qds, us, bases = (np.zeros((n_t, n)), np.zeros((n_t, n)), np.zeros((n_t, n)),
                           np.zeros((n_t, 3)))

@@ -19,7 +19,6 @@ from simgap.models.effects.spec import to_spec
 from simgap.models.omni_dual_arm.robot import OmniDualArmRobot
 from simgap.models.robot import Robot
 from simgap.sim2real.dataset import Dataset
-from simgap.sim2real.omni_runs import record_omni
 
 #: A controller: ``u = controller(t, q_measured, qd_measured)`` in actuator order, N m / N.
 Controller = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
@@ -120,6 +119,30 @@ def settle_springs(plant: Plant, iterations: int = 50) -> None:
     mujoco.mj_forward(m, d)
 
 
+def sampling(plant: Plant, rate: float | None, seconds: float,
+             *noises: float) -> tuple[float, int, int]:
+    """A recording's sample rate (Hz), physics steps per sample and sample count.
+
+    ``rate`` defaults to the nominal model's physics rate (a flexible boom substeps it, see
+    :attr:`Plant.substeps`).
+
+    Raises:
+        ValueError: for a rate that does not divide the physics rate, fewer than three
+            samples, or a negative noise level.
+
+    """
+    timestep = float(plant.model.opt.timestep)
+    rate = 1.0 / (timestep * plant.substeps) if rate is None else float(rate)
+    n_sub = int(round(1.0 / (rate * timestep)))
+    if not (rate > 0 and n_sub >= 1 and abs(n_sub * rate * timestep - 1) < 1e-6):
+        raise ValueError(f"rate {rate} Hz must divide the physics rate {1 / timestep:g} Hz")
+    if not (np.isfinite(seconds) and seconds * rate >= 3):
+        raise ValueError(f"seconds must give at least 3 samples, got {seconds}")
+    if not all(v >= 0 for v in noises):
+        raise ValueError("noise levels must be >= 0")
+    return rate, n_sub, int(round(seconds * rate))
+
+
 def record(
     robot: Robot,
     effects: Sequence[str | Effect] = (),
@@ -159,25 +182,17 @@ def record(
 
     """
     if isinstance(robot, OmniDualArmRobot):
+        from simgap.sim2real.omni_runs import record_omni  # it builds on this module
+
         return record_omni(robot, effects, controller, seconds, rate, seed,  # type: ignore[arg-type]
                            noise_q, noise_qd, noise_base)
     if noise_base:
         raise ValueError(f"noise_base: {robot.name!r} has no measured base")
     effs = resolve(robot, tuple(effects))
     plant = Plant(robot, effs)
-    timestep = float(plant.model.opt.timestep)
-    # default: the nominal model's rate (a flexible boom substeps it, see Plant.substeps)
-    rate = 1.0 / (timestep * plant.substeps) if rate is None else float(rate)
-    n_sub = int(round(1.0 / (rate * timestep)))
-    if not (rate > 0 and n_sub >= 1 and abs(n_sub * rate * timestep - 1) < 1e-6):
-        raise ValueError(f"rate {rate} Hz must divide the physics rate {1 / timestep:g} Hz")
-    if not (np.isfinite(seconds) and seconds * rate >= 3):
-        raise ValueError(f"seconds must give at least 3 samples, got {seconds}")
-    if not (noise_q >= 0 and noise_qd >= 0):
-        raise ValueError("noise levels must be >= 0")
+    rate, n_sub, n_t = sampling(plant, rate, seconds, noise_q, noise_qd)
     ctrl = controller if controller is not None else ExcitingController(robot, seed)
     rng = np.random.default_rng(seed + 7919)
-    n_t = int(round(seconds * rate))
     n = len(robot.joint_names)
     q0 = ctrl.reference(0.0)[0] if isinstance(ctrl, ExcitingController) else plant.joint_state()[0]
     plant.set_state(q0, np.zeros(n))

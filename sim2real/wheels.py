@@ -82,7 +82,7 @@ class WheelRun:
         horizon: samples per window.
         slip: the measured no-slip residual (T, 3), m/s.
         floor: its noise floor's mean square per wheel (3,), (m/s)^2.
-        null: the nominal model's replays per role.
+        null: the nominal model's replays of the validation and test windows.
         qd_note: why ``dataset.qd`` is differences of ``q`` (a lagging ``qd``), or ``None``.
 
     """
@@ -218,7 +218,7 @@ def prepare_wheels(ds: Dataset, robot: OmniDualArmRobot,
     run = WheelRun(ds, robot, cfg, qf, qdf, base, twist, *starts, horizon, block, edge,
                    slip_rates(robot, ds.qd[:, :3], ds.base, dt, cfg.cutoff_hz),
                    slip_noise_floor(ds, robot, cfg, edge), qd_note=qd_note)
-    run.null = {role: replay(run, (), getattr(run, role)) for role in ("train", "val", "test")}
+    run.null = {role: replay(run, (), getattr(run, role)) for role in ("val", "test")}
     return run
 
 
@@ -482,31 +482,20 @@ def select_wheels(run: WheelRun, built: WheelFit, fits: list[WheelFit],
     return WheelChoice("unexplained" if slipping else "none", cands[k], ordered)
 
 
-def true_shrink(ds: Dataset, effects: list[WheelSlip] | tuple[WheelSlip, ...],
+def true_shrink(run: WheelRun, effects: tuple[WheelSlip, ...],
                 reference: tuple[WheelSlip, ...] = ()) -> float:
     """``1 - gap(true plant) / gap(reference)`` on the test windows: the benchmarks' yardstick.
 
     The case's true ``wheel_slip`` (its true parameters) replayed as the diagnosis replays
     its candidates, against the nominal model (``reference`` empty) or another plant (the
-    rollered wheels as built, for a lost grip); 0 for a clean run. The diagnosis never
+    rollered wheels as built, for a lost grip); 0 without effects. The diagnosis never
     sees it.
     """
     if not effects:
         return 0.0
-    run = prepare_wheels(ds, ds_robot(ds))
     before = geometric_gap(run.null["test"] if not reference else
-                           replay(run, tuple(reference), run.test))
-    return 1.0 - geometric_gap(replay(run, tuple(effects), run.test)) / before
-
-
-def ds_robot(ds: Dataset) -> OmniDualArmRobot:
-    """The run's nominal omni robot (``meta.robot_params`` over the defaults)."""
-    from simgap.models import load_robot
-
-    robot = load_robot(ds.robot, **ds.robot_params)
-    if not isinstance(robot, OmniDualArmRobot):
-        raise ValueError(f"{ds.robot!r} is not the omni robot")
-    return robot
+                           replay(run, reference, run.test))
+    return 1.0 - geometric_gap(replay(run, effects, run.test)) / before
 
 
 # ---- 5. the report -------------------------------------------------------------------------
