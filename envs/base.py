@@ -240,10 +240,13 @@ class SimgapEnv(gym.Env, gym.utils.EzPickle):
             return q.tolist(), qd.tolist()
         return self._read_q(), self._read_qd()
 
-    def _reset_state(self, q: np.ndarray, qd: np.ndarray) -> None:
-        """Reset MuJoCo data and the effects, then set the controlled joints to ``q, qd``."""
+    def _reset_state(self, q: np.ndarray, qd: np.ndarray, forward: bool = True) -> None:
+        """Reset MuJoCo data and the effects, then set the controlled joints to ``q, qd``.
+
+        ``forward=False`` leaves ``mj_forward`` to the caller (which edits more state first).
+        """
         mujoco.mj_resetData(self.model, self.data)
-        self.plant.set_state(q, qd)  # also aligns backlash link sides; calls mj_forward
+        self.plant.set_state(q, qd, forward)  # also aligns backlash link sides
         self.plant.reset(self.np_random)
         self._n_bad = sum(self._read_bad())
 

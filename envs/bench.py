@@ -265,11 +265,14 @@ def bench_physics(
     The rollout runs the same number of envs, threads and physics substeps from the envs'
     reset states, under the same torques (``action * effort`` held over each step's
     substeps), and does nothing else: no observation, reward, reset or Python per step.
+    The env is reset with ``seed`` (untimed) before each of its timed runs, so both run
+    the same trajectories up to the env's first autoreset (which the env's time includes).
     Timings interleave, each a median over ``reps``.
 
     Returns:
         One row per env: ``env_id, num_envs, nthread, env_steps_per_s,
-        rollout_steps_per_s, fraction`` (env over rollout), ``reps, steps``.
+        rollout_steps_per_s`` (medians), ``fraction`` (the median of the reps' env over
+        rollout ratios), ``fraction_iqr`` (their interquartile range), ``reps, steps``.
 
     """
     from mujoco import rollout
@@ -294,6 +297,7 @@ def bench_physics(
             t_env, t_roll = [], []
             for _ in tqdm(range(reps), desc=f"physics {env_id}", disable=not progress,
                           leave=False):
+                venv.reset(seed=seed)
                 t_env.append(_time_vector(venv, actions))
                 t0 = time.perf_counter()
                 rollout.rollout(m, datas, start, control, persistent_pool=True)
@@ -301,9 +305,14 @@ def bench_physics(
         finally:
             venv.close()
         env_rate, roll_rate = float(np.median(t_env)), float(np.median(t_roll))
+        # each rep's env and rollout run back to back: the median of their ratios cancels
+        # the machine's slower drifts, which the ratio of the two medians would not
+        ratios = np.asarray(t_env) / np.asarray(t_roll)
         rows.append({"env_id": env_id, "num_envs": num_envs, "nthread": env.nthread,
                      "env_steps_per_s": env_rate, "rollout_steps_per_s": roll_rate,
-                     "fraction": env_rate / roll_rate, "reps": reps, "steps": steps})
+                     "fraction": float(np.median(ratios)),
+                     "fraction_iqr": float(np.subtract(*np.percentile(ratios, [75, 25]))),
+                     "reps": reps, "steps": steps})
     rollout.shutdown_persistent_pool()
     return rows
 
@@ -369,12 +378,13 @@ def _markdown(info: dict[str, Any], step: list[dict], vec: list[dict], mpc: Any,
         lines += [f"| {r['env_id']} | {r['mode']} | {r['num_envs']} | {r['nthread']}"
                   f" | {r['steps_per_s']:.0f} | {r['speedup']:.2f} |" for r in vec]
     if physics:
-        lines += ["", "## batched env vs bare mujoco.rollout (env steps/s, medians)", "",
-                  "| env | num_envs | nthread | env | rollout | fraction |",
-                  "| --- | --- | --- | --- | --- | --- |"]
+        lines += ["", "## batched env vs bare mujoco.rollout (env steps/s, medians; fraction: "
+                  "the median of the back-to-back ratios, with their interquartile range)", "",
+                  "| env | num_envs | nthread | env | rollout | fraction | IQR |",
+                  "| --- | --- | --- | --- | --- | --- | --- |"]
         lines += [f"| {r['env_id']} | {r['num_envs']} | {r['nthread']}"
                   f" | {r['env_steps_per_s']:.0f} | {r['rollout_steps_per_s']:.0f}"
-                  f" | {r['fraction']:.2f} |" for r in physics]
+                  f" | {r['fraction']:.2f} | {r['fraction_iqr']:.2f} |" for r in physics]
     if mpc is not None:
         lines += ["", "## MPC (simgap.mpc.bench)", "", "```", json.dumps(mpc, indent=1,
                                                                      default=str), "```"]
@@ -421,7 +431,8 @@ def run(args: argparse.Namespace) -> int:
                   f" steps/s ({r['speedup']:.2f}x sync)")
     if "physics" in args.only:
         phys_ids = [i for i in ids if gym.spec(i).vector_entry_point is not None]
-        phys_rows = bench_physics(phys_ids, num_envs=args.num_envs, reps=3 if quick else 7,
+        phys_rows = bench_physics(phys_ids, num_envs=args.num_envs,
+                                  reps=3 if quick else args.reps,
                                   steps=10 if quick else 40, seed=args.seed)
         _write_csv(out / "physics.csv", phys_rows)
         for r in phys_rows:
@@ -471,7 +482,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--only", nargs="+", choices=("step", "vector", "physics", "mpc"),
                    default=["step", "vector", "physics", "mpc"], help="which benchmarks to run")
     p.add_argument("--num-envs", type=int, default=64, help="envs per vector env")
-    p.add_argument("--reps", type=int, default=30, help="repetitions of the overhead benchmark")
+    p.add_argument("--reps", type=int, default=30,
+                   help="repetitions of the overhead and physics benchmarks")
     p.add_argument("--seed", type=int, default=0, help="seed of resets and actions")
     p.add_argument("--quick", action="store_true", help="a few repetitions only (smoke test)")
     p.add_argument("--soak", action="store_true",

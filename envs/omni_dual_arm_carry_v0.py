@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import operator
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -123,13 +122,20 @@ class CarryTask:
     def ctrl_cost(action: np.ndarray) -> Any:
         """``|a|^2`` of an action ``(17,)`` (a float) or of each row of ``(n, 17)``.
 
-        ``math.fsum`` of the squares: correctly rounded, so one env and a batch's row give
-        the same bits (and no BLAS call, dear in a single step).
+        The squares are added in index order, by Python floats for one env and column by
+        column for a batch: the same IEEE operations, so one env and a batch's row give the
+        same bits (and no BLAS call, dear in a single step).
         """
         if action.ndim == 1:
-            a = action.tolist()
-            return math.fsum(map(operator.mul, a, a))
-        return np.array([math.fsum(map(operator.mul, a, a)) for a in action.tolist()])
+            total = 0.0
+            for x in action.tolist():
+                total += x * x
+            return total
+        cols = np.ascontiguousarray(action.T)
+        total = cols[0] * cols[0]
+        for c in cols[1:]:
+            total += c * c
+        return total
 
     def reward(self, dist: np.ndarray, heading: np.ndarray, action: np.ndarray, held: np.ndarray,
                dropped: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -498,6 +504,16 @@ class OmniDualArmCarryEnv(SimgapEnv):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode: arms at home plus noise, the box in the hands, a new goal."""
         super().reset(seed=seed)
+        self.begin_episode(options)
+        obs, _, info, _ = self._observe(np.zeros(17))
+        self._last_obs = obs
+        return obs, {k: info[k] for k in ("dist", "heading", "held", "goal")}
+
+    def begin_episode(self, options: dict[str, Any] | None) -> None:
+        """Draw an episode from ``np_random`` and set the state: ``reset`` without the observation.
+
+        The batched env resets each of its envs through this, then observes them all at once.
+        """
         goal = self.task.sample_goal(self.np_random, 1)[0]
         if options and "goal" in options:
             goal = np.array(options["goal"], dtype=float)
@@ -509,9 +525,6 @@ class OmniDualArmCarryEnv(SimgapEnv):
         self._start_holding()
         self._hold = 0
         self._unstable = False
-        obs, _, info, _ = self._observe(np.zeros(17))
-        self._last_obs = obs
-        return obs, {k: info[k] for k in ("dist", "heading", "held", "goal")}
 
     def _start_holding(self, attempts: int = 100) -> None:
         """Arms at ``home`` plus noise, the box between the palms, both palms touching it.
@@ -522,21 +535,21 @@ class OmniDualArmCarryEnv(SimgapEnv):
         noise = self.config.init_noise
         for _ in range(attempts):
             q = self.home + self.np_random.uniform(-noise, noise, self.home.size)
-            mujoco.mj_resetData(self.model, self.data)
+            self._reset_state(q, np.zeros(14), forward=False)  # _place_box runs mj_forward
             self.base.set(np.zeros(3))
-            self._reset_state(q, np.zeros(14))
             self._place_box()
-            d = self.data
-            if self.pads.read(d.sensordata[None], d.xpos[None], d.xmat[None])[1][0]:
+            if self.pads.holding(self.data.sensordata):
                 return
         raise ValueError(f"init_noise {noise} rad never lets both palms touch the box")
 
     def _place_box(self) -> None:
         """The box between the palms, aligned with the trunk, at rest."""
         mujoco.mj_kinematics(self.model, self.data)
-        centre = 0.5 * (self.data.body("ee_left").xpos + self.data.body("ee_right").xpos)
+        xpos = self.data.xpos
+        left, right = self.pads.tools
+        centre = 0.5 * (xpos[left] + xpos[right])
         quat = np.zeros(4)
-        mujoco.mju_mat2Quat(quat, self.data.body("trunk").xmat)
+        mujoco.mju_mat2Quat(quat, self.data.xmat[self.base.trunk])
         self.data.qpos[self._box_qpos:self._box_qpos + 3] = centre
         self.data.qpos[self._box_qpos + 3:self._box_qpos + 7] = quat
         self.data.qvel[self._box_qvel:self._box_qvel + 6] = 0.0

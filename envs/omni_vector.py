@@ -84,15 +84,16 @@ class OmniDualArmCarryVectorEnv(BatchedSimgapEnv):
 
     def _reset_envs(self, ids: np.ndarray, seeds: Sequence[int | None] | None,
                     options: dict[str, Any] | None) -> None:
-        single, d = self.single, self.single.data
-        sel = None if ids.size == self.num_envs else ids
-        self.batch.reset(sel, stage=mujoco.mjtStage.mjSTAGE_NONE)  # warm start, time: fresh
+        single, d, m = self.single, self.single.data, self.model
+        rows, spec = self.batch.state, mujoco.mjtState.mjSTATE_INTEGRATION
         for k, i in enumerate(ids):
             single.np_random = self._rng(i, seeds, k)  # the single env draws from env i's
-            single.reset(options=options)
-            self._qpos[i], self._qvel[i] = d.qpos, d.qvel
+            single.begin_episode(options)
+            # the template's whole integration state (time, qpos, qvel, a zero warm start,
+            # controls and applied forces) becomes row i: no batch.reset call is needed
+            mujoco.mj_getState(m, d, rows[i], spec)
             self._goal_rows[i] = self.task.goal_row(single.goal)
-        self.batch.forward(sel)
+        self.batch.forward(None if ids.size == self.num_envs else ids)
         self._episode_started(ids)
         self._hold[ids] = 0
 

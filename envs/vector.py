@@ -300,14 +300,15 @@ class BatchedSimgapEnv(VectorEnv):
         a = np.clip(a, -1.0, 1.0)
         reset = self._autoreset.copy()
         stepped = ~reset
-        if reset.any():
+        any_reset = bool(reset.any())
+        if any_reset:
             self._reset_envs(np.flatnonzero(reset), None, None)
         u = a * self._effort
         if self._ctrl_hooks:
             for i in np.flatnonzero(stepped):
                 for rt in self._runtimes[i]:
                     u[i] = rt.ctrl(u[i])
-        if stepped.all():
+        if not any_reset:
             self._ctrl[:] = u
             sel = None
         else:
@@ -327,19 +328,27 @@ class BatchedSimgapEnv(VectorEnv):
         bad = diverged | (ok & nonfinite)
         ok &= ~bad
         info["sim_unstable"] = bad.copy()
-        if bad.any():
+        any_bad = bool(bad.any())
+        if any_bad:
             r_bad, info_bad = self._unstable_step(a, bad)
             reward = np.where(bad, r_bad, reward)
             for key, v in info_bad.items():
                 info[key][bad] = v[bad]
             obs[bad] = self._last_obs[bad]
-        self._last_obs[ok | reset] = obs[ok | reset]
-        reward = np.where(stepped, reward, 0.0)
+        if any_bad or any_reset:
+            self._last_obs[ok | reset] = obs[ok | reset]
+            reward = np.where(stepped, reward, 0.0)
+        else:  # every env stepped and finite: the common case
+            self._last_obs[:] = obs
         terminated = self._terminated(ok)
         truncated = stepped & (bad | (self._steps >= self.max_episode_steps))
         self._autoreset = terminated | truncated
-        reset_info = self._reset_info(obs)
         out: dict[str, Any] = {}
+        if not any_reset:  # every env reported every key
+            for key, v in info.items():
+                out[key], out[f"_{key}"] = v, np.ones(self.num_envs, dtype=bool)
+            return obs, reward, terminated, truncated, out
+        reset_info = self._reset_info(obs)
         for key, v in info.items():
             if key in reset_info:
                 v[reset] = reset_info[key][reset]

@@ -244,8 +244,49 @@ def move_matrix(move: Move, value: Any, lib: Any = np) -> Any:
     return m
 
 
+#: A step of :func:`frame_position`'s plan: ``("c", 3x4 matrix)`` (fixed moves multiplied
+#: out), ``("r", (i, j), k)`` (a turn mixing columns i, j by joint k) or ``("t", axis, k)``.
+_Step = tuple[Any, ...]
+_PLANS: dict[tuple[int, str], tuple[Chain, tuple[_Step, ...]]] = {}
+
+
+def _position_plan(chain: Chain, frame: str) -> tuple[_Step, ...]:
+    """The moves from the world to ``frame``, fixed runs multiplied out once (cached)."""
+    key = (id(chain), frame)
+    hit = _PLANS.get(key)
+    if hit is not None and hit[0] is chain:
+        return hit[1]
+    path, name = [], frame
+    while name != "world":
+        f = chain.frame(name)
+        path.append(f)
+        name = f.parent
+    index = {n: k for k, n in enumerate(chain.joint_names)}
+    steps: list[_Step] = []
+    fixed: np.ndarray | None = None
+    for mv in (mv for f in reversed(path) for mv in f.moves):
+        if not mv.is_joint:
+            m = move_matrix(mv, float(mv.value))
+            fixed = m if fixed is None else fixed @ m
+            continue
+        if fixed is not None:
+            steps.append(("c", fixed))
+            fixed = None
+        ax, k = _AXES[mv.kind[1]], index[mv.value]
+        steps.append(("r", [(1, 2), (2, 0), (0, 1)][ax], k) if mv.kind[0] == "r" else ("t", ax, k))
+    if fixed is not None:
+        steps.append(("c", fixed))
+    plan = tuple(steps)
+    _PLANS[key] = (chain, plan)
+    return plan
+
+
 def frame_position(chain: Chain, q: np.ndarray, frame: str = "ee") -> np.ndarray:
     """World position of ``frame``'s origin: batched numpy forward kinematics.
+
+    The product of the moves' matrices (:func:`move_matrix`) from the world to ``frame``,
+    with runs of fixed moves multiplied out once per chain and each joint's move applied
+    to the columns it mixes, so a call costs a few NumPy operations per joint.
 
     Args:
         chain: the robot's frame tree (``robot.chain``).
@@ -257,18 +298,21 @@ def frame_position(chain: Chain, q: np.ndarray, frame: str = "ee") -> np.ndarray
 
     """
     q = np.asarray(q, dtype=float)
-    index = {n: k for k, n in enumerate(chain.joint_names)}
-    path = []
-    name = frame
-    while name != "world":
-        f = chain.frame(name)
-        path.append(f)
-        name = f.parent
-    a = np.broadcast_to(np.eye(4), q.shape[:-1] + (4, 4))
-    for f in reversed(path):
-        for mv in f.moves:
-            a = a @ move_matrix(mv, q[..., index[mv.value]] if mv.is_joint else float(mv.value))
-    return a[..., :3, 3].copy()
+    a = np.zeros(q.shape[:-1] + (3, 4))  # the top three rows of the running transform
+    a[..., 0, 0] = a[..., 1, 1] = a[..., 2, 2] = 1.0
+    for step in _position_plan(chain, frame):
+        kind = step[0]
+        if kind == "c":
+            a = a @ step[1]
+        elif kind == "r":
+            (i, j), v = step[1], q[..., step[2], None]
+            c, s = np.cos(v), np.sin(v)
+            ci, cj = a[..., i].copy(), a[..., j]
+            a[..., i] = ci * c + cj * s
+            a[..., j] = cj * c - ci * s
+        else:
+            a[..., 3] += a[..., step[1]] * q[..., step[2], None]
+    return a[..., 3].copy()
 
 
 def frame_transforms(chain: Chain, q: Any, lib: Any = np) -> dict[str, Any]:

@@ -82,17 +82,19 @@ class Plant:
     def _joint_names(self) -> set[str]:
         return {self.model.joint(i).name for i in range(self.model.njnt)}
 
-    def set_state(self, q: np.ndarray, qd: np.ndarray) -> None:
+    def set_state(self, q: np.ndarray, qd: np.ndarray, forward: bool = True) -> None:
         """Set the controlled joints (actuator order) and any link side split off them.
 
         With backlash the motor and link sides are set equal (play centred). Calls
-        ``mj_forward`` so positions and velocities are consistent.
+        ``mj_forward`` so positions and velocities are consistent (``forward=False``: the
+        caller runs it, after its own edits of the state).
         """
         self.data.qpos[self.qpos_idx] = q
         self.data.qvel[self.qvel_idx] = qd
         self.data.qpos[self._follow_qpos] = np.asarray(q, float)[self._follow_src]
         self.data.qvel[self._follow_qvel] = np.asarray(qd, float)[self._follow_src]
-        mujoco.mj_forward(self.model, self.data)
+        if forward:
+            mujoco.mj_forward(self.model, self.data)
 
     def reset(self, rng: np.random.Generator) -> None:
         """Reset every effect's per-episode state."""
