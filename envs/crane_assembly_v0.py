@@ -393,9 +393,11 @@ class CraneAssemblyEnv(SimgapEnv):
             contact = cfg.pushes()
         self._setup(robot, cfg, slices, _env_wind(wind, cfg), contact, effects, render_mode)
         m = self.model
-        self._element_geom = m.geom("element").id
-        self._wall_geom = m.geom("wall").id
-        self._elastic = _elastic_dofs(m, robot.joint_names)
+        #: the element's and the wall's geom ids, and the elastic joints' (DOF, qpos address,
+        #: stiffness) as :func:`_elastic_dofs` gives them (the batched env reads them too)
+        self.element_geom = m.geom("element").id
+        self.wall_geom = m.geom("wall").id
+        self.elastic_dofs = _elastic_dofs(m, robot.joint_names)
         self._defl_prev = np.zeros(3)
         self._tip_prev = np.zeros(3)
         self._hold = 0
@@ -518,11 +520,11 @@ class CraneAssemblyEnv(SimgapEnv):
 
     def _contact_force(self) -> float:
         """Total normal force of the wall on the element, N (0: no contact)."""
-        return wall_force(self.model, self.data, self._element_geom, self._wall_geom)
+        return wall_force(self.model, self.data, self.element_geom, self.wall_geom)
 
     def _settle_elastic_joints(self) -> None:
         """Put the plant's elastic joints in static equilibrium (:func:`settle_elastic_joints`)."""
-        if settle_elastic_joints(self.model, self.data, self._elastic):
+        if settle_elastic_joints(self.model, self.data, self.elastic_dofs):
             mujoco.mj_forward(self.model, self.data)
 
     def _unstable_step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:

@@ -460,7 +460,8 @@ class OmniDualArmCarryEnv(SimgapEnv):
         box = self.model.joint("box")
         self._box_qpos = int(box.qposadr[0])
         self._box_qvel = int(box.dofadr[0])
-        self._seed_bodies = np.array([self.model.body(n).id for n in robot.body_names])
+        #: the bodies whose external wrenches the observation reports (seed 002's skin)
+        self.seed_bodies = np.array([self.model.body(n).id for n in robot.body_names])
         self.observer = CarryObserver(self.model, self.base, slices, cfg)
         self.pads = self.observer.pads  # the palms' wrench reader (public, as before)
         self._goal = np.zeros(3)
@@ -559,10 +560,10 @@ class OmniDualArmCarryEnv(SimgapEnv):
         """Observation, reward and info of the state, and whether the observation is finite."""
         q, qd = self._measure_floats()
         if self.base.pushed():
-            push, wrench = self.base.push_force(self._seed_bodies)
+            push, wrench = self.base.push_force(self.seed_bodies)
             push = push.tolist()
         else:  # the common case, without the Jacobians
-            push, wrench = NO_PUSH, np.zeros((len(self._seed_bodies), 6))  # fresh, as in info
+            push, wrench = NO_PUSH, np.zeros((len(self.seed_bodies), 6))  # fresh, as in info
         values, dist, heading, held, dropped = self.observer.observe(q, qd, push, self._goal_row)
         obs = np.array(values)
         # the sum (on Python floats, in C) is finite for a finite obs short of overflow
@@ -593,7 +594,7 @@ class OmniDualArmCarryEnv(SimgapEnv):
         info = {k: 0.0 for k in REWARD_TERMS}
         info.update(dist=math.nan, heading=math.nan, held=False, dropped=False,
                     goal=self._goal.copy(), is_success=False, sim_unstable=True,
-                    external_wrench=np.zeros((len(self._seed_bodies), 6)))
+                    external_wrench=np.zeros((len(self.seed_bodies), 6)))
         return self._last_obs.copy(), 0.0, False, True, info
 
     def _markers(self) -> tuple[tuple[np.ndarray, float, tuple[float, float, float, float]], ...]:

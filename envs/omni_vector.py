@@ -62,7 +62,7 @@ class OmniDualArmCarryVectorEnv(BatchedSimgapEnv):
             raise ValueError(f"effects {hooked} have control, measurement or reset hooks, "
                              "which the batched carry cannot run; use "
                              "gym.make_vec(..., vectorization_mode='sync')")
-        hooks = single.plant._step_hooks
+        hooks = single.plant.step_hooks
         if any(not isinstance(rt, SpinCoupling) for rt in hooks):
             single.close()
             raise ValueError("the plant has per-step hooks the batched carry cannot run; use "
@@ -80,7 +80,7 @@ class OmniDualArmCarryVectorEnv(BatchedSimgapEnv):
         self._hold = np.zeros(n, dtype=np.int64)
         self._extras: tuple[np.ndarray, ...] = ()
         self._no_push = np.zeros((n, 17))
-        self._no_wrench = np.zeros((n, len(single._seed_bodies), 6))
+        self._no_wrench = np.zeros((n, len(single.seed_bodies), 6))
 
     def _reset_envs(self, ids: np.ndarray, seeds: Sequence[int | None] | None,
                     options: dict[str, Any] | None) -> None:

@@ -567,9 +567,9 @@ class CraneAssemblyVectorEnv(BatchedSimgapEnv):
         super().__init__(CraneAssemblyEnv(**kwargs), num_envs, max_episode_steps, nthread)
         n = self.num_envs
         single = self.single
-        self._elastic = single._elastic
+        self._elastic = single.elastic_dofs
         self._scratch = mujoco.MjData(single.model)
-        self._geoms = (single._element_geom, single._wall_geom)
+        self._geoms = (single.element_geom, single.wall_geom)
         self._ncon = self.batch.bind("ncon")
         self._contact_data = mujoco.MjData(self.model)
         self._force = np.zeros(n)

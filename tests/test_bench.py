@@ -115,6 +115,26 @@ def test_cell_key_changes_with_what_the_result_depends_on():
     assert a.key("nominal") != a.key("push=2")
 
 
+def test_a_per_env_budget_overrides_the_global_one_for_that_env_only():
+    track = "simgap/Arm6Track-v0"
+    spec = BenchSpec(envs=(REACH, track), methods=("ppo", "rl_identified"), seeds=(0,),
+                     steps={"ppo": 100, "sac": 1, "rslrl_ppo": 7},
+                     per_env={REACH: {"steps": {"ppo": 300, "rslrl_ppo": 9}}})
+    assert BenchSpec.from_json(spec.to_json()) == spec
+    budgets = {(j.env, j.method): j.steps for j in spec.jobs()}
+    assert budgets == {(REACH, "ppo"): 300, (REACH, "rl_identified"): 9,
+                       (track, "ppo"): 100, (track, "rl_identified"): 7}
+    base = BenchSpec(envs=(REACH, track), methods=("ppo",), seeds=(0,),
+                     steps={"ppo": 100, "sac": 1, "rslrl_ppo": 7})
+    # the override is a new cell on its env, the same cell elsewhere
+    assert Job(REACH, "ppo", 0, spec).key("nominal") != Job(REACH, "ppo", 0, base).key("nominal")
+    assert Job(track, "ppo", 0, spec).key("nominal") == Job(track, "ppo", 0, base).key("nominal")
+    with pytest.raises(ValueError, match="steps"):
+        BenchSpec(envs=(REACH,), per_env={REACH: {"steps": {"ppo": 0}}})
+    with pytest.raises(ValueError, match="may set"):
+        BenchSpec(envs=(REACH,), per_env={REACH: {"budget": 3}})
+
+
 # ---- running: resume, crashes, report ----------------------------------------------------
 def _tiny(**kw) -> BenchSpec:
     base = {"envs": (REACH,), "methods": ("random",), "seeds": (0,),
@@ -159,6 +179,20 @@ def test_run_is_resumable_and_a_crashed_cell_is_recorded_and_retried(tmp_path, m
     md = paths["md"].read_text()
     assert "## simgap/Arm6Reach-v0" in md and "| random | 1 |" in md
     assert paths["success"].is_file() and paths["robustness"].is_file()
+
+
+def test_report_only_runs_nothing_and_tables_the_cells_on_disk(tmp_path):
+    spec_file = tmp_path / "spec.json"
+    spec_file.write_text(json.dumps(_tiny(plants=("nominal", "push=2")).to_json()))
+    args = ["bench", "--spec", str(spec_file), "--out", str(tmp_path), "--work",
+            str(tmp_path / "work"), "--no-progress"]
+    assert main([*args, "--report-only"]) == 0
+    assert not (tmp_path / "leaderboard" / "cells").exists()  # nothing ran
+    assert len((tmp_path / "leaderboard.csv").read_text().splitlines()) == 1  # header only
+    run_bench(_tiny(plants=("nominal",)), tmp_path, tmp_path / "work", progress=False)
+    assert main([*args, "--report-only"]) == 0
+    rows = (tmp_path / "leaderboard.csv").read_text().splitlines()[1:]
+    assert len(rows) == 1 and rows[0].startswith(f"{REACH},random,0,nominal,")  # push=2 left out
 
 
 def test_cells_share_evaluation_episodes_across_methods(tmp_path):

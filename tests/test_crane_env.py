@@ -201,7 +201,7 @@ def test_reset_starts_at_rest_in_static_equilibrium():
     for effects in ((), ("link_elasticity",)):
         env = gym.make(ENV_ID, effects=effects).unwrapped
         obs, _ = env.reset(seed=1)
-        dofs = env._elastic[0]
+        dofs = env.elastic_dofs[0]
         data = mujoco.MjData(env.model)
         data.qpos[:] = env.data.qpos
         mujoco.mj_inverse(env.model, data)

@@ -38,6 +38,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="Ray cluster address for --backend ray (default: a local cluster)")
     p.add_argument("--video", type=Path, default=None,
                    help="also write one rendered episode per method and env here")
+    p.add_argument("--report-only", action="store_true",
+                   help="run nothing: write the tables and plots from the cells on disk "
+                        "(a cell not yet run is left out)")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_bench)
 
@@ -76,10 +79,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
     command = "simgap " + shlex.join(sys.argv[1:]) if sys.argv[1:2] == ["bench"] else \
         "simgap bench" + (" --smoke" if args.smoke else "")
     write_json(args.out / "leaderboard" / "spec.json", {"command": command, **spec.to_json()})
-    counts = run_bench(spec, args.out, args.work, args.backend, args.address,
-                       progress=not args.no_progress, workers=args.workers)
+    if not args.report_only:
+        counts = run_bench(spec, args.out, args.work, args.backend, args.address,
+                           progress=not args.no_progress, workers=args.workers)
+        print("cells: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
     paths = write_report(spec, args.out, command)
-    print("cells: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
     for p in paths.values():
         print(f"wrote {p}")
     if args.video is not None:

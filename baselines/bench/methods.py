@@ -80,7 +80,7 @@ def _limit(job: Job) -> dict[str, Any]:
 
 def train(job: Job, root: Path, progress: bool = False) -> dict[str, Any]:
     """Train (or finish training) ``job``'s policy; returns ``model`` path and ``train_s``."""
-    return _train_run(run_dir(job, root), job.env, job.method, int(job.spec.steps[job.method]),
+    return _train_run(run_dir(job, root), job.env, job.method, job.steps,
                       job.seed, _limit(job), progress)
 
 
@@ -166,7 +166,7 @@ def train_identified(job: Job, plant: str, work: Path, progress: bool = False
         return {**train(nominal, work, progress), "ranges": []}
     kwargs = {"env_id": job.env, "ranges": [r.to_json() for r in ranges], **_limit(job)}
     return _train_run(run_dir(nominal, work) / f"identified-{_safe(plant)}",
-                      "simgap/RandomizedPlant-v0", algo, int(job.spec.steps[algo]), job.seed,
+                      "simgap/RandomizedPlant-v0", algo, job.steps, job.seed,
                       kwargs, progress, ranges=kwargs["ranges"])
 
 

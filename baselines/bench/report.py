@@ -102,6 +102,10 @@ def markdown(spec: BenchSpec, records: Sequence[dict[str, Any]], command: str) -
              f"{spec.eval_seed + spec.episodes - 1} shared by every method (starts, goals, "
              f"pushes, gusts). RL budgets (env steps): "
              + ", ".join(f"{m} {spec.steps[m]:,}" for m in spec.methods if m in spec.steps)
+             + "".join(f"; {e.split('/')[-1]}: " + ", ".join(
+                 f"{m} {v:,}" for m, v in spec.steps_of(e).items()
+                 if m in spec.methods and v != spec.steps.get(m))
+                 for e in spec.per_env if "steps" in spec.per_env[e])
              + (f". Episodes cut to {spec.max_episode_steps} steps." if spec.max_episode_steps
                 else "."),
              "", "Intervals are 95 % hierarchical bootstrap intervals over training seeds and "

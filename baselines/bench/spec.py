@@ -57,9 +57,10 @@ class BenchSpec:
     is diagnosed, s."""
     identified_algo: str = "rslrl_ppo"
     """``rl_identified``: the RL method trained again on the identified plant."""
-    per_env: dict[str, dict[str, tuple]] = field(default_factory=dict)
-    """Per-env overrides of ``plants`` and ``seeds``: ``{env_id: {"plants": [...],
-    "seeds": [...]}}`` (a smaller board for the costly envs)."""
+    per_env: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Per-env overrides of ``plants``, ``seeds`` and ``steps``: ``{env_id: {"plants": [...],
+    "seeds": [...], "steps": {"rslrl_ppo": 20000000}}}`` (a smaller board for the costly
+    envs; a budget tuned for one env, merged over ``steps``)."""
 
     def __post_init__(self) -> None:
         bad = sorted(set(self.methods) - set(METHODS))
@@ -83,10 +84,14 @@ class BenchSpec:
         for env, over in self.per_env.items():
             if env not in self.envs:
                 raise ValueError(f"per_env names {env!r}, which is not among envs")
-            bad = sorted(set(over) - {"plants", "seeds"})
+            bad = sorted(set(over) - {"plants", "seeds", "steps"})
             if bad or not all(over.values()):
-                raise ValueError(f"per_env[{env!r}] may set non-empty 'plants' and 'seeds' "
-                                 f"only, got {over}")
+                raise ValueError(f"per_env[{env!r}] may set non-empty 'plants', 'seeds' and "
+                                 f"'steps' only, got {over}")
+            steps = over.get("steps", {})
+            if not isinstance(steps, dict) or any(int(v) < 1 for v in steps.values()):
+                raise ValueError(f"per_env[{env!r}]['steps'] must map methods to budgets >= 1 "
+                                 f"step, got {steps!r}")
         if self.max_episode_steps is not None and self.max_episode_steps < 1:
             raise ValueError(f"max_episode_steps must be >= 1, got {self.max_episode_steps}")
 
@@ -103,7 +108,8 @@ class BenchSpec:
             raise ValueError(f"unknown bench spec field(s) {unknown}; known: {sorted(known)}")
         fixed = {k: tuple(v) if isinstance(v, list) else v for k, v in obj.items()}
         if "per_env" in fixed:
-            fixed["per_env"] = {e: {k: tuple(v) for k, v in o.items()}
+            fixed["per_env"] = {e: {k: dict(v) if k == "steps" else tuple(v)
+                                    for k, v in o.items()}
                                 for e, o in fixed["per_env"].items()}
         return cls(**fixed)
 
@@ -114,6 +120,11 @@ class BenchSpec:
     def seeds_of(self, env: str) -> tuple[int, ...]:
         """The training seeds of ``env`` (its ``per_env`` override, else ``seeds``)."""
         return tuple(int(s) for s in self.per_env.get(env, {}).get("seeds", self.seeds))
+
+    def steps_of(self, env: str) -> dict[str, int]:
+        """The training budgets of ``env``: ``steps`` with its ``per_env`` override merged."""
+        return {**self.steps, **{m: int(v) for m, v in
+                                 self.per_env.get(env, {}).get("steps", {}).items()}}
 
     def jobs(self) -> list[Job]:
         """Every policy of the run, trained methods once per seed, others once."""
@@ -146,18 +157,24 @@ class Job:
         name = self.env.split("/")[-1].lower()
         return f"{name}/{self.method}/seed{self.seed}"
 
+    @property
+    def steps(self) -> int:
+        """The training budget of this job's RL method on its env (0 for untrained ones)."""
+        algo = self.spec.identified_algo if self.method == "rl_identified" else self.method
+        return int(self.spec.steps_of(self.env).get(algo, 0))
+
     def settings(self) -> dict[str, Any]:
         """What the job's results depend on beside env, method and seed (for its key)."""
         s = self.spec
         out: dict[str, Any] = {"episodes": s.episodes, "eval_seed": s.eval_seed,
                                "max_episode_steps": s.max_episode_steps}
         if self.method in TRAINED:
-            out["steps"] = int(s.steps[self.method])
+            out["steps"] = self.steps
         if self.method in ("mpc_identified", "rl_identified"):
             out["record_seconds"] = s.record_seconds
         if self.method == "rl_identified":
             out["algo"] = s.identified_algo
-            out["steps"] = int(s.steps[s.identified_algo])
+            out["steps"] = self.steps
         return out
 
     def key(self, plant: str) -> str:

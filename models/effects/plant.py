@@ -75,7 +75,8 @@ class Plant:
             rt for rt in self.runtimes
             if type(rt).before_substep is not EffectRuntime.before_substep
         )
-        self._step_hooks = tuple(
+        #: the runtimes with a ``before_step`` hook (read by the batched envs)
+        self.step_hooks = tuple(
             rt for rt in self.runtimes if type(rt).before_step is not EffectRuntime.before_step
         )
 
@@ -110,7 +111,7 @@ class Plant:
         for rt in self.runtimes:
             u = rt.ctrl(u)
         self.data.ctrl[:] = u
-        for rt in self._step_hooks:
+        for rt in self.step_hooks:
             rt.before_step(self.model, self.data)
         if self._substep_hooks:
             for _ in range(n_substeps):
