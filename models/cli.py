@@ -43,6 +43,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _models(args: argparse.Namespace) -> int:
+    from simgap.files import write_text
     from simgap.models import load_robot
 
     robot = load_robot(args.robot)
@@ -51,8 +52,6 @@ def _models(args: argparse.Namespace) -> int:
         print(text)
         return 0
     target = Path(str(files(f"simgap.models.{robot.name}").joinpath(f"{robot.name}.xml")))
-    tmp = target.with_suffix(".xml.tmp")
-    tmp.write_text(text)
-    tmp.replace(target)
+    write_text(target, text)
     print(f"wrote {target}")
     return 0

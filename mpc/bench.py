@@ -14,8 +14,6 @@ baseline / fast.
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import os
 import platform
 import sys
@@ -27,6 +25,7 @@ import casadi as ca
 import gymnasium as gym
 import numpy as np
 
+from simgap.files import write_csv, write_json
 from simgap.mpc.ocp import OCPConfig, ReachOCP
 from simgap.mpc.policy import MPCPolicy
 from simgap.mpc.solvers import OCPSolver
@@ -137,17 +136,11 @@ def run_benchmark(
     }
     if out is not None:
         out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        with open(out / "mpc_solve.csv", "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=[*summary[0], "ratio_median_vs_fast"])
-            w.writeheader()
-            for s in summary:
-                w.writerow({**s, "ratio_median_vs_fast": s["median_ms"] / by[fast]["median_ms"]})
-        with open(out / "mpc_solve_samples.csv", "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(samples[0]))
-            w.writeheader()
-            w.writerows(samples)
-        (out / "mpc_solve.json").write_text(json.dumps(result, indent=2) + "\n")
+        write_csv(out / "mpc_solve.csv",
+                  [{**s, "ratio_median_vs_fast": s["median_ms"] / by[fast]["median_ms"]}
+                   for s in summary])
+        write_csv(out / "mpc_solve_samples.csv", samples)
+        write_json(out / "mpc_solve.json", result)
     return result
 
 

@@ -7,7 +7,6 @@
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 import time
 from collections.abc import Sequence
@@ -18,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 from simgap.baselines.evaluate import run_episodes
+from simgap.files import write_csv, write_text
 from simgap.mpc.crane import CraneOCPConfig
 from simgap.mpc.crane_policy import CraneMPCPolicy
 
@@ -101,13 +101,9 @@ def compare(out_dir: str | Path, episodes: int = 5, seed: int = 0,
             pcd, config = VARIANTS[name]
             rows.append(evaluate_variant(name, pcd, config, bool(w), episodes, seed, solver))
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    with open(out / "mpc_compare.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(out / "mpc_compare.csv", rows, COLUMNS)
     command = command or "python -m simgap.mpc.crane_compare " + " ".join(sys.argv[1:])
-    (out / "mpc_compare.md").write_text(_markdown(rows, command, solver, seed))
+    write_text(out / "mpc_compare.md", _markdown(rows, command, solver, seed))
     return rows
 
 

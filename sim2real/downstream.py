@@ -15,8 +15,6 @@ delay and an encoder bias).
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import sys
 import time
 import warnings
@@ -29,6 +27,7 @@ import numpy as np
 
 import simgap  # noqa: F401  (registers the envs)
 from simgap.baselines.evaluate import run_episodes
+from simgap.files import csv_text
 from simgap.models.effects.registry import make_effect
 from simgap.models.effects.spec import to_spec
 from simgap.mpc.identified import CorrectedMPCPolicy, effects_from_diagnosis
@@ -144,12 +143,8 @@ def downstream(effect_spec: str, env_id: str = "simgap/Arm6Track-v0", episodes: 
 
 
 def _csv(rows: Sequence[dict[str, Any]]) -> str:
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(COLUMNS)
-    for r in rows:
-        w.writerow([f"{r[c]:.6g}" if isinstance(r[c], float) else r[c] for c in COLUMNS])
-    return buf.getvalue()
+    return csv_text(({c: f"{r[c]:.6g}" if isinstance(r[c], float) else r[c] for c in COLUMNS}
+                     for r in rows), COLUMNS)
 
 
 def _pct(x: float) -> str:

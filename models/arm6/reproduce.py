@@ -16,12 +16,13 @@ Both readings integrate our Lagrange model (identical to the MuJoCo model, see
 
 from __future__ import annotations
 
-import json
+import io
 from pathlib import Path
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from simgap.files import write_json, write_text
 from simgap.models.arm6 import paper
 from simgap.models.arm6.params import Arm6Params
 from simgap.models.arm6.robot import make_arm6
@@ -84,9 +85,7 @@ def reproduce(out: Path, t_end: float = 10.0, n: int = 201) -> dict[str, dict[st
         "max_q6_closed_vs_series": float(np.max(np.abs(closed_paper[:, 1] - series[:, 5]))),
     }
     result = {"t_end": t_end, "samples": n, "readings": summary, "paper_internal": internal}
-    tmp = out / "summary.json.tmp"
-    tmp.write_text(json.dumps(result, indent=2))
-    tmp.replace(out / "summary.json")
+    write_json(out / "summary.json", result)
     _write_table(out / "summary.md", result)
     _plot(out / "fig6.png", t, series, tracks)
     return summary
@@ -103,15 +102,13 @@ def _write_table(path: Path, result: dict) -> None:
         lines.append(f"| {key} | {vals} |")
     lines += ["", "The paper against itself (no simulation involved):", ""]
     lines += [f"- {k}: {v:.4g}" for k, v in result["paper_internal"].items()]
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    tmp.replace(path)
+    write_text(path, "\n".join(lines) + "\n")
 
 
 def _write_csv(path: Path, data: np.ndarray, header: list[str]) -> None:
-    tmp = path.with_suffix(".tmp")
-    np.savetxt(tmp, data, delimiter=",", header=",".join(header), comments="", fmt="%.9g")
-    tmp.replace(path)
+    buf = io.StringIO()
+    np.savetxt(buf, data, delimiter=",", header=",".join(header), comments="", fmt="%.9g")
+    write_text(path, buf.getvalue())
 
 
 def _plot(path: Path, t: np.ndarray, series: np.ndarray, tracks: dict) -> None:

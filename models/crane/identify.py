@@ -16,7 +16,6 @@ reported on the fitting run and on a second (validation) run with another seed.
 
 from __future__ import annotations
 
-import csv
 import json
 import time
 from dataclasses import dataclass
@@ -26,6 +25,7 @@ import mujoco
 import numpy as np
 import scipy.optimize
 
+from simgap.files import write_csv
 from simgap.models.crane.robot import CraneRobot, make_crane
 
 #: Working pose (q1 rad, q2 rad, q3 m) the excitation moves about.
@@ -225,14 +225,11 @@ def pcd_convergence(out_dir: str | Path, segments: int = 10, duration: float = 6
         row["val_tip_rms_m"], row["val_tip_max_m"] = tip_error(replay(robot, val_run), val_run)
         traces[k] = replay(robot, val_run)
         rows.append(row)
-    with open(out / "pcd_convergence.csv", "w", newline="") as fh:
-        fields = ["k", "default_tip_rms_m", "tip_rms_m", "tip_max_m", "val_tip_rms_m",
-                  "val_tip_max_m", "nfev", "fit_s", "pcd_positions", "alpha", "beta"]
-        writer = csv.DictWriter(fh, fieldnames=fields)
-        writer.writeheader()
-        for row in rows:
-            writer.writerow({f: json.dumps(row[f]) if isinstance(row[f], list) else row[f]
-                             for f in fields})
+    fields = ["k", "default_tip_rms_m", "tip_rms_m", "tip_max_m", "val_tip_rms_m",
+              "val_tip_max_m", "nfev", "fit_s", "pcd_positions", "alpha", "beta"]
+    write_csv(out / "pcd_convergence.csv",
+              [{f: json.dumps(row[f]) if isinstance(row[f], list) else row[f] for f in fields}
+               for row in rows], fields)
     if plot:
         _plot(out / "pcd_convergence.png", rows, val_run, traces)
     return rows

@@ -11,16 +11,14 @@ nominal's as JSON (``--out``, default ``results/omni/physics_cost.json``)::
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import platform
-import tempfile
 import time
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from simgap.files import write_json
 from simgap.models.omni_dual_arm.kinematics import geometry
 from simgap.models.omni_dual_arm.mjcf import build_spec
 from simgap.models.omni_dual_arm.params import OmniDualArmParams
@@ -68,21 +66,6 @@ def measure(steps: int = 2000, rollers: int = 8) -> dict[str, object]:
             "mujoco": mujoco.__version__, "machine": platform.processor() or platform.machine()}
 
 
-def write_json(result: dict[str, object], out: Path) -> None:
-    """Write ``result`` to ``out`` atomically (a temp file in the same folder, renamed)."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(result, f, indent=2)
-            f.write("\n")
-        os.chmod(tmp, 0o644)  # mkstemp makes it private
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def main(argv: list[str] | None = None) -> float:
     """Measure, print and write the physics cost; return the ratio rollered / nominal."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -91,7 +74,7 @@ def main(argv: list[str] | None = None) -> float:
     parser.add_argument("--rollers", type=int, default=8)
     args = parser.parse_args(argv)
     result = measure(args.steps, args.rollers)
-    write_json(result, args.out)
+    write_json(args.out, result)
     print(f"nominal {result['nominal_steps_per_s']:.0f} steps/s, rollered "
           f"{result['rollered_steps_per_s']:.0f} steps/s, cost ratio "
           f"{result['cost_ratio']:.2f} -> {args.out}")

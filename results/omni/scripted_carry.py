@@ -4,7 +4,6 @@
 Run from the repository root: ``.venv/bin/python results/omni/scripted_carry.py``.
 """
 
-import json
 import sys
 
 import gymnasium as gym
@@ -12,6 +11,8 @@ import gymnasium as gym
 sys.path.insert(0, "tests")
 import simgap  # noqa: E402, F401  (registers the ids)
 from omni_controller import ScriptedCarry  # noqa: E402
+
+from simgap.files import write_json  # noqa: E402
 
 VARIANTS = (("nominal", {}), ("wheel_slip", {"effects": ("wheel_slip",)}),
             ("pushes", {"contact": True}))
@@ -33,5 +34,4 @@ for name, kwargs in VARIANTS:
         dropped += info["dropped"]
     rows.append({"variant": name, "episodes": 20, "success": success, "dropped": dropped})
     print(rows[-1])
-with open("results/omni/scripted_carry.json", "w") as f:
-    json.dump(rows, f, indent=1)
+write_json("results/omni/scripted_carry.json", rows, indent=1)
