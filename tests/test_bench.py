@@ -129,6 +129,9 @@ def test_a_per_env_budget_overrides_the_global_one_for_that_env_only():
     # the override is a new cell on its env, the same cell elsewhere
     assert Job(REACH, "ppo", 0, spec).key("nominal") != Job(REACH, "ppo", 0, base).key("nominal")
     assert Job(track, "ppo", 0, spec).key("nominal") == Job(track, "ppo", 0, base).key("nominal")
+    from simgap.baselines.bench.report import markdown
+
+    assert "ppo 100; Arm6Reach-v0: ppo 300." in markdown(spec, [], "simgap bench (test)")
     with pytest.raises(ValueError, match="steps"):
         BenchSpec(envs=(REACH,), per_env={REACH: {"steps": {"ppo": 0}}})
     with pytest.raises(ValueError, match="may set"):
