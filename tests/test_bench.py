@@ -196,6 +196,8 @@ def test_report_only_runs_nothing_and_tables_the_cells_on_disk(tmp_path):
     assert main([*args, "--report-only"]) == 0
     rows = (tmp_path / "leaderboard.csv").read_text().splitlines()[1:]
     assert len(rows) == 1 and rows[0].startswith(f"{REACH},random,0,nominal,")  # push=2 left out
+    md = (tmp_path / "leaderboard.md").read_text()
+    assert "--report-only" not in md.splitlines()[2] and "a cell not yet run is left out" in md
 
 
 def test_cells_share_evaluation_episodes_across_methods(tmp_path):

@@ -78,12 +78,17 @@ def cmd_bench(args: argparse.Namespace) -> int:
     spec = spec_from_args(args)
     command = "simgap " + shlex.join(sys.argv[1:]) if sys.argv[1:2] == ["bench"] else \
         "simgap bench" + (" --smoke" if args.smoke else "")
+    note = ""
+    if args.report_only:  # the board's command is the run that fills it; say what is shown
+        command = command.replace(" --report-only", "")
+        note = ("Tables of the cells on disk (`--report-only`): a cell not yet run is left "
+                "out, and the command runs it.")
     write_json(args.out / "leaderboard" / "spec.json", {"command": command, **spec.to_json()})
     if not args.report_only:
         counts = run_bench(spec, args.out, args.work, args.backend, args.address,
                            progress=not args.no_progress, workers=args.workers)
         print("cells: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
-    paths = write_report(spec, args.out, command)
+    paths = write_report(spec, args.out, command, note)
     for p in paths.values():
         print(f"wrote {p}")
     if args.video is not None:

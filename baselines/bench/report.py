@@ -92,9 +92,10 @@ def summary_table(spec: BenchSpec, records: Sequence[dict[str, Any]]) -> list[st
     return lines
 
 
-def markdown(spec: BenchSpec, records: Sequence[dict[str, Any]], command: str) -> str:
-    """``leaderboard.md``."""
-    lines = ["# simgap leaderboard", "", f"Command: `{command}`", "",
+def markdown(spec: BenchSpec, records: Sequence[dict[str, Any]], command: str,
+             note: str = "") -> str:
+    """``leaderboard.md`` (``note``: a line under the command)."""
+    lines = ["# simgap leaderboard", "", f"Command: `{command}`", "", *([note, ""] if note else []),
              f"Training seeds {list(spec.seeds)} (RL; MPC and random run once"
              + "".join(f"; {e.split('/')[-1]}: {list(spec.seeds_of(e))}"
                        for e in spec.per_env if "seeds" in spec.per_env[e]) + "), "
@@ -227,12 +228,12 @@ def plot(spec: BenchSpec, records: Sequence[dict[str, Any]], folder: Path) -> li
     return written
 
 
-def write_report(spec: BenchSpec, out: Path, command: str) -> dict[str, Path]:
+def write_report(spec: BenchSpec, out: Path, command: str, note: str = "") -> dict[str, Path]:
     """Write ``leaderboard.csv``, ``leaderboard.md`` and the plots under ``out``."""
     out = Path(out)
     records = collect(spec, Store(out / "leaderboard"))
     paths = {"csv": write_csv(out / "leaderboard.csv", csv_rows(records), COLUMNS),
-             "md": write_text(out / "leaderboard.md", markdown(spec, records, command))}
+             "md": write_text(out / "leaderboard.md", markdown(spec, records, command, note))}
     for p in plot(spec, records, out / "leaderboard"):
         paths[p.stem] = p
     return paths
