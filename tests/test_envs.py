@@ -259,6 +259,21 @@ def test_frame_position_matches_mujoco_xpos():
         assert np.allclose(data.body("ee").xpos, p, atol=1e-12)
 
 
+@pytest.mark.parametrize("name", ["arm6", "crane"])
+def test_frame_position_equals_the_product_of_every_move_for_every_frame(name):
+    """The planned kinematics (fixed moves multiplied out) equals the plain product, any shape."""
+    from simgap.models.chain import frame_transforms
+
+    chain = simgap.load_robot(name).chain
+    q = np.random.default_rng(2).uniform(-1.0, 1.0, (2, 3, len(chain.joint_names)))
+    for frame in (f.name for f in chain.frames):
+        got = frame_position(chain, q, frame)
+        assert got.shape == (2, 3, 3)
+        want = [[frame_transforms(chain, qk)[frame][:3, 3] for qk in row] for row in q]
+        assert np.allclose(got, want, atol=1e-12, rtol=0)
+        assert np.allclose(frame_position(chain, q[0, 0], frame), want[0][0], atol=1e-12)
+
+
 def test_track_observation_holds_reference_and_preview():
     """Track's ``ref``/``ref_next`` are ``reference(t)``, ``reference(t + 0.1)``, ``reference(t + 0.2)``."""
     env = gym.make("simgap/Arm6Track-v0").unwrapped
