@@ -10,9 +10,9 @@ every measurement is interleaved with its reference, repeated, and reduced by me
 2. **Vector throughput**: env steps per second of the batched env
    (``gym.make_vec(..., vectorization_mode="vector_entry_point")``) against a
    ``SyncVectorEnv`` of the same single env, at the same ``num_envs``.
-
 3. **Physics fraction**: the batched env's steps/s over bare ``mujoco.rollout`` of the same
-   model, envs, threads and substeps (:func:`bench_physics`).
+   model, envs, threads, start states, torques and substeps, as the median of back-to-back
+   ratios (:func:`bench_physics`).
 4. **MPC solve time** (:mod:`simgap.mpc.bench`): the fast NMPC against default ipopt on
    the same closed-loop states.
 
