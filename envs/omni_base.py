@@ -235,7 +235,6 @@ class PadContacts:
         self.tools = np.array([model.body("ee_left").id, model.body("ee_right").id])
         adr = [int(model.sensor(f"box_{g}").adr[0]) for g in ("pad_left", "pad_right", "floor")]
         self.pad_adr, self.floor_adr = np.array(adr[:2]), adr[2]
-        self._found_left, self._found_right = adr[:2]
         #: flat indices into ``sensordata``, ``xpos``, ``xmat`` of both palms' :meth:`columns`
         self.sensor_ix = (self.pad_adr[:, None] + np.arange(10)).ravel()
         self.pos_ix = (3 * self.tools[:, None] + np.arange(3)).ravel()
@@ -269,7 +268,8 @@ class PadContacts:
 
     def holding(self, sensordata: np.ndarray) -> bool:
         """Whether both palms touch the box, from one env's ``sensordata``."""
-        return bool(sensordata[self._found_left] > 0 and sensordata[self._found_right] > 0)
+        left, right = self.pad_adr
+        return bool(sensordata[left] > 0 and sensordata[right] > 0)
 
     def read(self, sensordata: np.ndarray, xpos: np.ndarray, xmat: np.ndarray,
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
