@@ -466,11 +466,12 @@ def _score_one(run: Run, f: Fit, ref: np.ndarray, screened: Screened | None,
     """Replay ``f`` (or ``hyp``) on the validation windows and test it against ``ref``.
 
     A model whose hidden state starts each window from an observer has seen the run's past:
-    it is tested against the disturbance-observer reference of ``base``
-    (:func:`disturbance_reference`) instead. Its past-free variant (``f.past_free``, each
-    window's link started from its loaded equilibrium after a short pre-roll) is tested
-    against ``ref`` or the observer reference with the pre-roll's look-back, whichever
-    replays better; the better-scored of the two is kept.
+    it is tested against ``ref`` or the disturbance-observer reference of ``base``
+    (:func:`disturbance_reference`), whichever replays better (an observer's estimate can
+    replay worse than the model it corrects; a named effect must beat both). Its
+    past-free variant (``f.past_free``, each window's link started from its loaded
+    equilibrium after a short pre-roll) is tested the same way, against the observer with
+    the pre-roll's look-back; the better-scored of the two is kept.
     """
     sig = run.sig
     if hyp is None and f.past_free is not None and not observed_only:
@@ -485,13 +486,12 @@ def _score_one(run: Run, f: Fit, ref: np.ndarray, screened: Screened | None,
         return kept
     err = (validation_errors(run, f) if hyp is None
            else metric_errors(sig, hyp, run.val, run.horizon))
-    # a measured link (or one the window's first row puts) has not seen the run's past
+    # a measured link (or one the window's first row puts) has not seen the run's past; one
+    # that has must beat both ``ref`` and an observer that has seen as much of it
     if f.hypothesis.hidden is not None and f.mode not in ("link_encoder", "ee_deflection"):
-        if f.mode == "preroll":
-            short = disturbance_reference(run, base, round(run.cfg.preroll_s / sig.dt))
-            ref = short if gap(short) < gap(ref) else ref
-        else:
-            ref = disturbance_reference(run, base)
+        back = round(run.cfg.preroll_s / sig.dt) if f.mode == "preroll" else None
+        observer = disturbance_reference(run, base, back)
+        ref = observer if gap(observer) < gap(ref) else ref
     rt = replay_test(sig, err, ref, run.val, sig.val)
     ratio = rt.gap / max(gap(run.null_val), 1e-300)
     k = f.n_params if n_params is None else n_params

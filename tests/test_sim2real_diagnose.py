@@ -139,3 +139,37 @@ def test_play_beside_the_spring_where_the_encoder_rattles_or_everywhere(monkeypa
         run = SimpleNamespace(sig=sig, free={"q2"}, rattler=None, cfg=cfg)
         pipeline._transmissions(run, ["q1", "q2"])
         assert calls == want
+
+
+def test_a_model_that_saw_the_past_must_beat_the_nominal_model_too(arm6, monkeypatch) -> None:
+    """A transmission started from an observer is tested against the observer reference or
+    the nominal replay, whichever replays better: beating an observer that replays worse
+    than the nominal model is no evidence (on clean crane runs such springs were named with
+    a negative held-out shrink)."""
+    from simgap.models.effects import JointElasticity
+    from simgap.sim2real.candidates import Candidate, Fit
+    from simgap.sim2real.rollout import Hypothesis
+
+    ds = record(arm6, (), seconds=6.0, seed=4, **NOISE)
+    run = pipeline.prepare_run(ds)
+    null = run.null_val
+    observer = 3.0 * null  # an observer whose estimate hurts the replay
+    monkeypatch.setattr(pipeline, "disturbance_reference", lambda run, base=None, back=None:
+                        observer)
+    spring = JointElasticity(location="q2", stiffness=1e5)
+    hidden = (np.zeros((ds.n_samples, 1)), np.zeros((ds.n_samples, 1)))
+
+    def scored(errors: np.ndarray, mode: str) -> pipeline.Scored:
+        fit = Fit(Candidate("joint_elasticity", "q2"), {"stiffness": 1e5}, {}, 3, None,
+                  Hypothesis((spring,), hidden=hidden), spring, mode=mode)
+        run.replays[id(fit)] = errors
+        cfg = run.cfg
+        return pipeline._score_one(run, fit, null, None, (cfg.alpha, cfg.alpha),
+                                   cfg.min_shrink, floor=cfg.min_shrink)
+
+    for mode in ("observer", "preroll"):
+        worse = scored(1.05 * null, mode)  # beats the observer by far, the nominal not
+        assert worse.replay.reference_gap == pytest.approx(gap(null))
+        assert worse.replay.gain < 0 and not worse.supported
+        better = scored(0.5 * null, mode)
+        assert better.replay.gain == pytest.approx(0.5) and "replay" in better.channels
