@@ -67,8 +67,11 @@ class DiagnosisConfig:
     #: difference lags half a sample, a velocity filter more) to this many samples (1 s.d.).
     timing_tolerance_samples: float = 1.0
     #: ... and the instant within a sample at which a recorded command acts (a zero-order
-    #: hold holds it over the whole sample; loggers stamp it at either end) to this many
-    #: samples (1 s.d.): a dead time must stand out against it as well.
+    #: hold holds it over the whole sample; loggers stamp it at either end; accelerations
+    #: from second differences of ``q`` straddle two samples) to this many samples (1 s.d.):
+    #: a nuisance column (one clock for every joint), so a dead time, or any effect whose
+    #: signature resembles commands acting late, must stand out against it. On a noise-free
+    #: clean development run it took 98 % of the residual the exact model left (0.4 samples).
     command_timing_samples: float = 0.5
     #: Relevance: a candidate is supported when it shrinks the validation replay gap
     #: significantly, or removes ``min_residual_drop`` of the validation residual's energy

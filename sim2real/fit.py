@@ -323,12 +323,9 @@ def fit_delay(sig: Signals, target: np.ndarray, location: str) -> Fit:
     d1 = (_delay_signature(sig, cols, tau + eps) - _delay_signature(sig, cols, max(tau - eps, 0)))
     d1 /= (tau + eps - max(tau - eps, 0))
     lin = linear_fit(sig, d1[:, :, None], target - yhat + tau * d1, tr, nonneg=np.array([True]))
+    # (the nuisance's command-timing columns make it stand out against where in a sample
+    # the commands act, too)
     _test(fit, lin)
-    # the delay must also stand out against where in a sample the commands act
-    se = float(lin.se[0]) if lin.se.size else 0.0
-    z2 = tau**2 / (se**2 + (sig.cfg.command_timing_samples * sig.dt) ** 2)
-    fit.test.update(p=max(float(fit.test["p"]), float(scipy.stats.chi2.sf(z2, 1))),
-                    timing_z=float(np.sqrt(z2)))
     if tau == 0:  # no dead time at all: nothing to test
         fit.test.update(chi2=0.0, p=1.0)
     return fit

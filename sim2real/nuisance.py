@@ -6,10 +6,12 @@ residual: ``Y(q, qd, qdd) d`` with ``Y`` the inertial-parameter regressor
 (:meth:`~simgap.sim2real.dynamics.NominalModel.regressor`) and ``d`` the error, here each
 body's mass scaled (centre of mass kept) and its rotational inertia scaled, every scale
 ``~ N(0, tolerance^2)``. The columns of :func:`nuisance_design` are those two directions per
-body, and per joint a shift of the instant its state enters the inverse dynamics (the
+body, per joint a shift of the instant its state enters the inverse dynamics (the
 data's sampling convention: where in a sample its velocity holds, a backward difference or
-a sensor's filter lag; known to ``cfg.timing_tolerance_samples``). The null model of every
-test is the nominal one plus them.
+a sensor's filter lag; known to ``cfg.timing_tolerance_samples``), and a shift of the instant
+the commands act (one for all joints: a zero-order hold against accelerations from
+differences that straddle two samples; known to ``cfg.command_timing_samples``). The null model of
+every test is the nominal one plus them.
 
 :func:`linear_fit` fits a candidate's linear(ised) signature jointly with the nuisance
 (maximum a posteriori: the nuisance shrunk towards its prior, the candidate free) and tests
@@ -75,6 +77,16 @@ def nuisance_design(sig: Signals) -> tuple[np.ndarray, np.ndarray, list[str]]:
         cols.append((nm.inverse_dynamics(q, qd, sig.a) - tau0) / eps)
         labels.append(f"{name}.timing")
         prior.append(sig.cfg.timing_tolerance_samples * sig.dt)
+    # ... and at which instant of a sample the recorded commands act (a zero-order hold
+    # holds them over the sample; accelerations from second differences of ``q`` straddle
+    # two samples, half a sample early): one clock for every joint, so one column, the
+    # residual that commands acting a time shift later leave, per second of shift (a
+    # fraction of a sample's delay interpolates towards the previous command, as an
+    # actuator delay's signature does; commands before the run are zero)
+    u = sig.dataset.u
+    cols.append(np.diff(u, axis=0, prepend=np.zeros((1, u.shape[1])))[:-1] / sig.dt)
+    labels.append("command_timing")
+    prior.append(sig.cfg.command_timing_samples * sig.dt)
     design = np.stack([sig.signature(col) for col in cols], axis=2)
     prior = np.asarray(prior)
     sig.cache["nuisance"] = (design, prior, labels)

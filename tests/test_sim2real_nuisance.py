@@ -83,17 +83,20 @@ def test_friction_is_judged_against_the_noise_alone(arm6):
 
 
 def test_nuisance_columns_are_mass_and_inertia_scales_of_each_massed_body(arm6):
-    """Two columns per body with mass and one timing column per joint; the null fit explains a
-    mass error."""
+    """Two columns per body with mass, a timing column per joint (its state) and one for the
+    commands; the null fit explains a mass error."""
     heavy = simgap.load_robot("arm6", m2=arm6.params.m2 * 1.03, m3=arm6.params.m3 * 0.97)
     sig = prepare(record(heavy, (), seconds=8.0, seed=4, **NOISE), NominalModel(arm6))
     design, prior, labels = nuisance_design(sig)
     massed = [f.name for f in arm6.chain.frames if f.mass > 0]
     assert labels == ([f"{b}.{w}" for b in massed for w in ("mass", "inertia")]
-                      + [f"{j}.timing" for j in arm6.joint_names])
+                      + [f"{j}.timing" for j in arm6.joint_names]
+                      + ["command_timing"])
     assert design.shape == (sig.ef.shape[0], sig.n, len(labels))
-    assert np.all(prior[:2 * len(massed)] == sig.cfg.inertial_tolerance)
-    assert np.all(prior[2 * len(massed):] == sig.cfg.timing_tolerance_samples * sig.dt)
+    k, n = 2 * len(massed), sig.n
+    assert np.all(prior[:k] == sig.cfg.inertial_tolerance)
+    assert np.all(prior[k:k + n] == sig.cfg.timing_tolerance_samples * sig.dt)
+    assert prior[k + n:].tolist() == [sig.cfg.command_timing_samples * sig.dt]
     clean = prepare(record(arm6, (), seconds=8.0, seed=4, **NOISE), NominalModel(arm6))
     w, tr = 1.0 / sig.scale, sig.train
 
@@ -145,7 +148,36 @@ def test_a_bound_is_applied_after_the_prior_not_before():
     bounded = linear_fit(sig, x, sig.ef, sig.train, nonneg=np.array([True, False, False, False]))
     assert free.theta[0] > 0
     np.testing.assert_allclose(bounded.theta, free.theta, rtol=1e-9)
-    # the payload and link5's own -3.4 % (0.7 kg) error sit at one point: 3.5 kg to see
-    assert bounded.theta[0] == pytest.approx(3.5, rel=0.15)
-    assert fit.fit_payload(sig, sig.ef, Candidate("payload", "link5")).parameters["mass"] \
-        == pytest.approx(3.5, rel=0.15)
+    # the payload and link5's own -3.4 % (0.7 kg) error sit at one point: the prior splits
+    # them, so the fit lies between their sum (3.5 kg) and the payload alone (4.2 kg)
+    mass = fit.fit_payload(sig, sig.ef, Candidate("payload", "link5")).parameters["mass"]
+    for m in (bounded.theta[0], mass):
+        assert 0.95 * 3.5 < m < 1.05 * 4.2
+
+
+def test_a_command_held_over_the_sample_is_part_of_the_null_model():
+    """Velocities from differences of ``q`` put the accelerations half a sample before the
+    zero-order-held command: on a noise-free run of the exact model (the independent
+    generator's plant, a PID loop at 1 kHz) that alone is most of the residual, and the
+    command-timing columns take it (the state-timing columns alone do not); a development
+    run with the plant's mass errors was named a payload without them."""
+    from independent_cases import make_case
+
+    from simgap.sim2real.independent import generate
+
+    case = make_case(rate=1000.0, controller="pid", reference="multisine", noise_q=0.0,
+                     quantum_q=1e-12, noise_qd=0.0, qd_source="diff", seconds=4.0)
+    sig = prepare(generate(case), NominalModel(simgap.load_robot("arm6")))
+    design, _, labels = nuisance_design(sig)
+    tr, w = sig.train, 1.0 / sig.scale
+
+    def left(cols: list[int]) -> float:
+        a = (design[tr][:, :, cols] * w[None, :, None]).reshape(-1, len(cols))
+        b = (sig.ef[tr] * w).ravel()
+        sol = np.linalg.lstsq(a, b, rcond=None)[0]
+        return float(np.sum((b - a @ sol) ** 2) / np.sum(b**2))
+
+    state = [i for i, lab in enumerate(labels) if lab.endswith(".timing")]
+    command = [labels.index("command_timing")]
+    assert left(state) > 0.2
+    assert left(command) < 0.05
