@@ -323,7 +323,7 @@ def fit_delay(sig: Signals, target: np.ndarray, location: str) -> Fit:
     d1 = (_delay_signature(sig, cols, tau + eps) - _delay_signature(sig, cols, max(tau - eps, 0)))
     d1 /= (tau + eps - max(tau - eps, 0))
     lin = linear_fit(sig, d1[:, :, None], target - yhat + tau * d1, tr, nonneg=np.array([True]))
-    # (the nuisance's command-timing columns make it stand out against where in a sample
+    # (the nuisance's command-timing column makes it stand out against where in a sample
     # the commands act, too)
     _test(fit, lin)
     if tau == 0:  # no dead time at all: nothing to test

@@ -158,8 +158,8 @@ def test_a_bound_is_applied_after_the_prior_not_before():
 def test_a_command_held_over_the_sample_is_part_of_the_null_model():
     """Velocities from differences of ``q`` put the accelerations half a sample before the
     zero-order-held command: on a noise-free run of the exact model (the independent
-    generator's plant, a PID loop at 1 kHz) that alone is most of the residual, and the
-    command-timing columns take it (the state-timing columns alone do not); a development
+    generator's plant, a PID loop at 1 kHz) that alone is most of the residual, and the one
+    command-timing column takes it (the per-joint state-timing columns do not); a development
     run with the plant's mass errors was named a payload without them."""
     from independent_cases import make_case
 
