@@ -73,6 +73,13 @@ class DiagnosisConfig:
     #: signature resembles commands acting late, must stand out against it. On a noise-free
     #: clean development run it took 98 % of the residual the exact model left (0.4 samples).
     command_timing_samples: float = 0.5
+    #: ... within a physical range: a sampling convention shifts the commands by less than
+    #: a sample (a hold, a stamp at either end, differences straddling two samples), so in
+    #: a dead time's test that column's prior is a normal truncated at this many samples: a
+    #: delay beyond it is the delay's, however little residual the fit leaves to weigh the
+    #: prior by (elsewhere the column stays unbounded: it also absorbs the encoder noise a
+    #: closed loop feeds back into its commands).
+    command_timing_bound_samples: float = 1.0
     #: Relevance: a candidate is supported when it shrinks the validation replay gap
     #: significantly, or removes ``min_residual_drop`` of the validation residual's energy
     #: above the noise floor on its joints (or, for an encoder offset, of the kinematic
@@ -244,7 +251,7 @@ class DiagnosisConfig:
             if not 0.0 < v < 1.0:
                 raise ValueError(f"DiagnosisConfig.{name} must be in (0, 1), got {v}")
         for name in ("cutoff_hz", "block_s", "horizon_s", "inertial_tolerance", "max_delay_s",
-                     "wheel_horizon_s"):
+                     "wheel_horizon_s", "command_timing_bound_samples"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"DiagnosisConfig.{name} must be > 0, got {getattr(self, name)}")
 

@@ -322,9 +322,10 @@ def fit_delay(sig: Signals, target: np.ndarray, location: str) -> Fit:
     eps = 0.25 * sig.dt
     d1 = (_delay_signature(sig, cols, tau + eps) - _delay_signature(sig, cols, max(tau - eps, 0)))
     d1 /= (tau + eps - max(tau - eps, 0))
-    lin = linear_fit(sig, d1[:, :, None], target - yhat + tau * d1, tr, nonneg=np.array([True]))
-    # (the nuisance's command-timing column makes it stand out against where in a sample
-    # the commands act, too)
+    # against the nuisance, its command-timing column within its physical range (a sample):
+    # a dead time is that column beyond it, whatever the weight of its prior
+    lin = linear_fit(sig, d1[:, :, None], target - yhat + tau * d1, tr, nonneg=np.array([True]),
+                     bounded=True)
     _test(fit, lin)
     if tau == 0:  # no dead time at all: nothing to test
         fit.test.update(chi2=0.0, p=1.0)

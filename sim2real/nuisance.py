@@ -10,11 +10,13 @@ body, per joint a shift of the instant its state enters the inverse dynamics (th
 data's sampling convention: where in a sample its velocity holds, a backward difference or
 a sensor's filter lag; known to ``cfg.timing_tolerance_samples``), and a shift of the instant
 the commands act (one for all joints: a zero-order hold against accelerations from
-differences that straddle two samples; known to ``cfg.command_timing_samples``). The null model of
+differences that straddle two samples; known to ``cfg.command_timing_samples``; a dead
+time's test keeps it within its physical range, :func:`nuisance_bounds`). The null model of
 every test is the nominal one plus them.
 
 :func:`linear_fit` fits a candidate's linear(ised) signature jointly with the nuisance
-(maximum a posteriori: the nuisance shrunk towards its prior, the candidate free) and tests
+(maximum a posteriori: the nuisance shrunk towards its prior, the candidate free within its
+bounds; bounded-variable least squares) and tests
 it: under the null hypothesis (no effect, only the tolerance and whatever else the residual
 carries) the fitted parameters have covariance ``V0 = G R S0 R^T G^T + V`` (``G`` the fit's
 linear map, ``R`` the nuisance design, ``S0`` its prior, ``V`` the estimate's spread from a
@@ -32,6 +34,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.optimize
 import scipy.stats
 
 from simgap.sim2real.dynamics import lowpass
@@ -90,7 +93,26 @@ def nuisance_design(sig: Signals) -> tuple[np.ndarray, np.ndarray, list[str]]:
     design = np.stack([sig.signature(col) for col in cols], axis=2)
     prior = np.asarray(prior)
     sig.cache["nuisance"] = (design, prior, labels)
+    bound = np.full(len(labels), np.inf)
+    bound[-1] = sig.cfg.command_timing_bound_samples * sig.dt
+    sig.cache["nuisance_bound"] = bound
     return sig.cache["nuisance"]
+
+
+def nuisance_bounds(sig: Signals) -> np.ndarray:
+    """Half-width of each nuisance column's physical range (K,), ``inf`` where it has none.
+
+    Only the instant the commands act has one: a zero-order hold, a logger's stamp at
+    either end of the sample and accelerations from second differences of ``q`` each shift
+    it by less than a sample (``cfg.command_timing_bound_samples``). Masses, inertias and a
+    velocity filter's lag have a spread but no hard edge. Only a dead time's test bounds
+    the column: in a noisy closed loop it also takes the encoder noise the controller feeds
+    back into the commands (in the accelerations and in ``du/dt`` alike: 2-8 samples on
+    clean crane development runs, 0.5 on the same runs without noise), which the null
+    model must keep absorbing.
+    """
+    nuisance_design(sig)
+    return sig.cache["nuisance_bound"]
 
 
 @dataclass
@@ -124,17 +146,42 @@ def _blocks(sig: Signals, rows: np.ndarray) -> np.ndarray:
     return idx // max(int(round(sig.block / sig.dt)), 1)
 
 
-def _solve(m: np.ndarray, rhs: np.ndarray, free: np.ndarray) -> np.ndarray:
-    out = np.zeros(m.shape[0])
+def _solve(m: np.ndarray, rhs: np.ndarray, free: np.ndarray,
+           held: np.ndarray | None = None) -> np.ndarray:
+    """Minimise ``x^T m x / 2 - rhs^T x`` over the ``free`` entries, the others at ``held``."""
+    out = np.zeros(m.shape[0]) if held is None else held.copy()
     idx = np.flatnonzero(free)
     if idx.size:
-        out[idx] = np.linalg.lstsq(m[np.ix_(idx, idx)], rhs[idx], rcond=None)[0]
+        fix = np.flatnonzero(~free)
+        r = rhs[idx] - m[np.ix_(idx, fix)] @ out[fix] if fix.size else rhs[idx]
+        out[idx] = np.linalg.lstsq(m[np.ix_(idx, idx)], r, rcond=None)[0]
     return out
+
+
+def _bounded_solve(m: np.ndarray, rhs: np.ndarray, lo: np.ndarray,
+                   hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_solve` within ``lo <= x <= hi``: bounded-variable least squares on a root of ``m``.
+
+    Returns ``(x, free, held)``: the solution, which entries lie inside their bounds, and
+    ``x`` again (the held entries' values, for refits on the same active set).
+    """
+    x = _solve(m, rhs, np.ones(m.shape[0], bool))
+    if np.all((x >= lo) & (x <= hi)):
+        return x, np.ones(m.shape[0], bool), x
+    w, v = np.linalg.eigh(m)
+    keep = w > 1e-12 * max(float(w.max()), 1e-300)
+    root = np.sqrt(w[keep])[:, None] * v[:, keep].T  # root^T root = m on its range
+    target = (v[:, keep].T @ rhs) / np.sqrt(w[keep])
+    x = scipy.optimize.lsq_linear(root, target, bounds=(lo, hi), method="bvls").x
+    tol = 1e-9 * np.where(np.isfinite(hi - lo), hi - lo, 1.0)
+    free = (x > lo + tol) & (x < hi - tol)
+    return x, free, x
 
 
 def linear_fit(sig: Signals, x: np.ndarray, target: np.ndarray, rows: np.ndarray,
                nonneg: np.ndarray | None = None, cutoff: float | None = None,
-               cols: list[int] | None = None, with_nuisance: bool = True) -> LinearFit:
+               cols: list[int] | None = None, with_nuisance: bool = True,
+               bounded: bool = False) -> LinearFit:
     """Fit ``target ~ x theta + R d`` on ``rows`` (MAP in ``d``) and test ``theta`` (see module).
 
     The spread of the estimate is a block jackknife over the training blocks (each left out
@@ -153,6 +200,8 @@ def linear_fit(sig: Signals, x: np.ndarray, target: np.ndarray, rows: np.ndarray
         cutoff: a further low-pass (Hz) of target, signature and nuisance before the fit.
         cols: joints whose residual enters (default all).
         with_nuisance: fit the nuisance too (``False``: plain least squares).
+        bounded: keep the nuisance within its physical ranges (:func:`nuisance_bounds`):
+            for a candidate that is such a column beyond its range (a dead time).
 
     """
     n_rows, n, p = x.shape
@@ -194,19 +243,21 @@ def linear_fit(sig: Signals, x: np.ndarray, target: np.ndarray, rows: np.ndarray
     if k:
         pen[p:] = s2 / c / prior**2
     m = ata + np.diag(pen)
-    for _ in range(p + 1):
-        sol = _solve(m, atb, free)
-        neg = np.flatnonzero(free[:p] & nonneg & (sol[:p] < 0))
-        if neg.size == 0:
-            break
-        free[neg] = False
+    # the bounds: a non-negative parameter at >= 0; if asked, a nuisance with a physical
+    # range (the instant the commands act) within it, however little residual is left to
+    # weigh its prior by (a dead time, whose small-delay limit that column is, lowers it)
+    bound = nuisance_bounds(sig)[:k] if bounded else np.full(k, np.inf)
+    lo = np.r_[np.where(nonneg, 0.0, -np.inf), -bound]
+    hi = np.r_[np.full(p, np.inf), bound]
+    sol, free, held = _bounded_solve(m, atb, lo, hi)
     th = np.flatnonzero(free[:p])
     se = np.zeros(p)
     chi2, dof, pval = 0.0, int(th.size), 1.0
     nb = len(groups)
     if th.size:
         # block jackknife: the fit with each training block left out (same active set)
-        jack = np.stack([_solve(m - gram[i], atb - rhs[i], free)[th] for i in range(nb)])
+        jack = np.stack([_solve(m - gram[i], atb - rhs[i], free, held)[th]
+                         for i in range(nb)])
         cov = (nb - 1) / nb * (jack - jack.mean(axis=0)).T @ (jack - jack.mean(axis=0))
         idx = np.flatnonzero(free)
         minv = np.linalg.pinv(m[np.ix_(idx, idx)])

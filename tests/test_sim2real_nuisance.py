@@ -181,3 +181,44 @@ def test_a_command_held_over_the_sample_is_part_of_the_null_model():
     command = [labels.index("command_timing")]
     assert left(state) > 0.2
     assert left(command) < 0.05
+
+
+def test_the_bounded_solve_meets_the_optimality_conditions():
+    """Bounded least squares: the gradient vanishes on free entries and points out of the box
+    at the held ones (KKT), on random problems with some bounds active."""
+    from simgap.sim2real.nuisance import _bounded_solve
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        a = rng.normal(size=(30, 6))
+        a[:, 1] = a[:, 0] + 1e-3 * rng.normal(size=30)  # two nearly collinear columns
+        m, rhs = a.T @ a, a.T @ rng.normal(size=30) * 5
+        lo, hi = np.r_[0.0, -np.inf, -0.5 * np.ones(4)], np.r_[np.inf, np.inf, 0.5 * np.ones(4)]
+        x, free, _ = _bounded_solve(m, rhs, lo, hi)
+        g = m @ x - rhs
+        assert np.all(x >= lo - 1e-12) and np.all(x <= hi + 1e-12)
+        np.testing.assert_allclose(g[free], 0.0, atol=1e-8 * np.abs(rhs).max())
+        assert np.all(g[~free & np.isclose(x, lo)] >= -1e-8 * np.abs(rhs).max())
+        assert np.all(g[~free & np.isclose(x, hi)] <= 1e-8 * np.abs(rhs).max())
+
+
+@pytest.mark.parametrize(("controller", "qd_source"), [("computed_torque", "diff_lp"),
+                                                       ("pd_gravity", "tachometer")])
+def test_a_dead_time_beyond_the_command_timing_tolerance_is_found(controller, qd_source):
+    """A 2.5-sample dead time on every joint is the command-timing column's direction: in the
+    delay's test that column takes at most its physical range (a sample) and the delay
+    stands out (an unbounded prior, weighed by the residual the delay itself lowered, took
+    it under computed torque: p = 0.38)."""
+    from independent_cases import make_case
+
+    from simgap.sim2real.independent import Injected, generate
+
+    rate, samples = 250.0, 2.5
+    case = make_case(Injected("actuator_delay", "all", {"delay": samples / rate}), rate=rate,
+                     controller=controller, qd_source=qd_source, seconds=6.0,
+                     reference="multisine")
+    sig = prepare(generate(case), NominalModel(simgap.load_robot("arm6")))
+    f = fit.fit_delay(sig, sig.ef, "all")
+    assert f.test["p"] < sig.cfg.alpha
+    # (its split with the sampling convention, collinear to first order, is the bound's)
+    assert abs(f.parameters["delay"] * rate - samples) < sig.cfg.command_timing_bound_samples
