@@ -107,9 +107,9 @@ def nuisance_bounds(sig: Signals) -> np.ndarray:
     it by less than a sample (``cfg.command_timing_bound_samples``). Masses, inertias and a
     velocity filter's lag have a spread but no hard edge. Only a dead time's test bounds
     the column: in a noisy closed loop it also takes the encoder noise the controller feeds
-    back into the commands (in the accelerations and in ``du/dt`` alike: 2-8 samples on
-    clean crane development runs, 0.5 on the same runs without noise), which the null
-    model must keep absorbing.
+    back into the commands (in the accelerations and in ``du/dt`` alike: 0.6-7.8 samples on
+    clean crane development runs, 0.5 on one of them without noise:
+    ``results/sim2real/command_timing_probe.py``), which the null model must keep absorbing.
     """
     nuisance_design(sig)
     return sig.cache["nuisance_bound"]
@@ -127,6 +127,8 @@ class LinearFit:
     dof: int
     p: float
     cond: float
+    #: the fitted nuisance coefficients (K,), in the units of :func:`nuisance_design`'s prior
+    nuisance_theta: np.ndarray | None = None
 
     @property
     def intervals(self) -> list[tuple[float, float]]:
@@ -289,7 +291,8 @@ def linear_fit(sig: Signals, x: np.ndarray, target: np.ndarray, rows: np.ndarray
     cond = float(sv[0] / sv[-1]) if sv.size and sv[-1] > 0 else float("inf")
     yhat = x @ sol[:p]
     nuis = r_design @ sol[p:] if k else np.zeros_like(target)
-    return LinearFit(sol[:p].copy(), se, yhat, nuis, chi2, dof, pval, cond)
+    return LinearFit(sol[:p].copy(), se, yhat, nuis, chi2, dof, pval, cond,
+                     sol[p:].copy() if k else None)
 
 
 def null_fit(sig: Signals, target: np.ndarray | None = None) -> np.ndarray:
