@@ -93,9 +93,6 @@ def nuisance_design(sig: Signals) -> tuple[np.ndarray, np.ndarray, list[str]]:
     design = np.stack([sig.signature(col) for col in cols], axis=2)
     prior = np.asarray(prior)
     sig.cache["nuisance"] = (design, prior, labels)
-    bound = np.full(len(labels), np.inf)
-    bound[-1] = sig.cfg.command_timing_bound_samples * sig.dt
-    sig.cache["nuisance_bound"] = bound
     return sig.cache["nuisance"]
 
 
@@ -111,8 +108,10 @@ def nuisance_bounds(sig: Signals) -> np.ndarray:
     clean crane development runs, 0.5 on one of them without noise:
     ``results/sim2real/command_timing_probe.py``), which the null model must keep absorbing.
     """
-    nuisance_design(sig)
-    return sig.cache["nuisance_bound"]
+    labels = nuisance_design(sig)[2]
+    bound = np.full(len(labels), np.inf)
+    bound[labels.index("command_timing")] = sig.cfg.command_timing_bound_samples * sig.dt
+    return bound
 
 
 @dataclass
@@ -161,15 +160,15 @@ def _solve(m: np.ndarray, rhs: np.ndarray, free: np.ndarray,
 
 
 def _bounded_solve(m: np.ndarray, rhs: np.ndarray, lo: np.ndarray,
-                   hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                   hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """:func:`_solve` within ``lo <= x <= hi``: bounded-variable least squares on a root of ``m``.
 
-    Returns ``(x, free, held)``: the solution, which entries lie inside their bounds, and
-    ``x`` again (the held entries' values, for refits on the same active set).
+    Returns ``(x, free)``: the solution and which entries lie inside their bounds (the
+    others held where ``x`` has them, for refits on the same active set).
     """
     x = _solve(m, rhs, np.ones(m.shape[0], bool))
     if np.all((x >= lo) & (x <= hi)):
-        return x, np.ones(m.shape[0], bool), x
+        return x, np.ones(m.shape[0], bool)
     w, v = np.linalg.eigh(m)
     keep = w > 1e-12 * max(float(w.max()), 1e-300)
     root = np.sqrt(w[keep])[:, None] * v[:, keep].T  # root^T root = m on its range
@@ -177,7 +176,7 @@ def _bounded_solve(m: np.ndarray, rhs: np.ndarray, lo: np.ndarray,
     x = scipy.optimize.lsq_linear(root, target, bounds=(lo, hi), method="bvls").x
     tol = 1e-9 * np.where(np.isfinite(hi - lo), hi - lo, 1.0)
     free = (x > lo + tol) & (x < hi - tol)
-    return x, free, x
+    return x, free
 
 
 def linear_fit(sig: Signals, x: np.ndarray, target: np.ndarray, rows: np.ndarray,
@@ -251,14 +250,14 @@ def linear_fit(sig: Signals, x: np.ndarray, target: np.ndarray, rows: np.ndarray
     bound = nuisance_bounds(sig)[:k] if bounded else np.full(k, np.inf)
     lo = np.r_[np.where(nonneg, 0.0, -np.inf), -bound]
     hi = np.r_[np.full(p, np.inf), bound]
-    sol, free, held = _bounded_solve(m, atb, lo, hi)
+    sol, free = _bounded_solve(m, atb, lo, hi)
     th = np.flatnonzero(free[:p])
     se = np.zeros(p)
     chi2, dof, pval = 0.0, int(th.size), 1.0
     nb = len(groups)
     if th.size:
         # block jackknife: the fit with each training block left out (same active set)
-        jack = np.stack([_solve(m - gram[i], atb - rhs[i], free, held)[th]
+        jack = np.stack([_solve(m - gram[i], atb - rhs[i], free, sol)[th]
                          for i in range(nb)])
         cov = (nb - 1) / nb * (jack - jack.mean(axis=0)).T @ (jack - jack.mean(axis=0))
         idx = np.flatnonzero(free)

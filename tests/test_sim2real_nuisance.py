@@ -194,7 +194,7 @@ def test_the_bounded_solve_meets_the_optimality_conditions():
         a[:, 1] = a[:, 0] + 1e-3 * rng.normal(size=30)  # two nearly collinear columns
         m, rhs = a.T @ a, a.T @ rng.normal(size=30) * 5
         lo, hi = np.r_[0.0, -np.inf, -0.5 * np.ones(4)], np.r_[np.inf, np.inf, 0.5 * np.ones(4)]
-        x, free, _ = _bounded_solve(m, rhs, lo, hi)
+        x, free = _bounded_solve(m, rhs, lo, hi)
         g = m @ x - rhs
         assert np.all(x >= lo - 1e-12) and np.all(x <= hi + 1e-12)
         np.testing.assert_allclose(g[free], 0.0, atol=1e-8 * np.abs(rhs).max())
